@@ -310,8 +310,26 @@ class HousingSpec:
                                      "with each bearing", default=True)
     motor_reaction: bool = key("apply the reaction of the motor torque to the housing",
                                default=False)
-    coupling: str = key("rotor-housing coupling strategy", default="condensed",
-                        choices=("fixed-point", "aitken", "condensed"))
+    coupling: str = key("rotor-housing coupling strategy: 'condensed' (the housing's "
+                        "modal equations solved with the rotor's, exact in one pass), "
+                        "'fixed-point' or 'aitken' (seat motion and bearing forces "
+                        "exchanged each step until the interface converges)",
+                        default="condensed", choices=("fixed-point", "aitken", "condensed"))
+    interface_rtol: float = key("relative tolerance of the seat motion between two "
+                                "exchanges (fixed-point, aitken)", default=1e-8, gt=0.0,
+                                lt=1e-2)
+    max_interface_iterations: int = key("exchanges per step before the interface is "
+                                        "declared not converging (fixed-point, aitken)",
+                                        default=50, ge=1, le=10000)
+    aitken_initial_relaxation: float = key("first relaxation factor of the Aitken exchange",
+                                           default=0.1, gt=0.0, le=1.0)
+    stator: str = key("the added mass that carries the motor reaction (motor_reaction)",
+                      default="stator")
+    suspension_frequency_Hz: float = key("frequency given to the six rigid-body modes by "
+                                         "the suspension or the operator's hold; 0 keeps "
+                                         "the housing free", unit="Hz", default=0.0, ge=0.0)
+    suspension_damping_ratio: float = key("damping ratio of the rigid-body modes on the "
+                                          "suspension", default=0.0, ge=0.0, lt=10.0)
     seats: tuple[SeatSpec, ...] = key("bearing seats", default=())
     sensors: tuple[SensorSpec, ...] = key("accelerometer points", default=())
     materials: tuple[HousingMaterialSpec, ...] = key("a material per physical volume",
@@ -366,6 +384,16 @@ class OutputSpec:
                                                      "(the paper shows 1.40 to 1.48 s)",
                                                      unit="s", default=None)
     probes: tuple[ProbeSpec, ...] = key("extra signals to record", default=())
+    state_interval_s: float = key("interval at which the whole state (shaft DOFs, housing "
+                                  "modal coordinates) is stored for the ParaView export; "
+                                  "0 stores none", unit="s", default=1e-4, ge=0.0)
+    paraview: bool = key("write the ParaView files of the run (housing deformation, "
+                         "shafts as lines)", default=True)
+    paraview_frame_interval_s: float = key("time between two ParaView frames", unit="s",
+                                           default=2e-4, gt=0.0)
+    paraview_window_s: Optional[tuple[float, ...]] = key(
+        "[start, end] of the ParaView frames; default the zoom window, else the whole run",
+        unit="s", default=None)
 
 
 @dataclass(frozen=True)
@@ -450,6 +478,18 @@ def _check_references(scene: Scene, file: str) -> None:
     if zoom is not None and (len(zoom) != 2 or zoom[1] <= zoom[0]):
         raise SceneError(file, "output.zoom_window_s", "[start, end] with end > start",
                          list(zoom))
+    window = scene.output.paraview_window_s
+    if window is not None and (len(window) != 2 or window[1] <= window[0]):
+        raise SceneError(file, "output.paraview_window_s", "[start, end] with end > start",
+                         list(window))
+    h = scene.housing
+    if h is not None and h.motor_reaction:
+        if scene.motor is None:
+            raise SceneError(file, "housing.motor_reaction", "false in a scene without a "
+                             "[motor] (there is no motor torque to react)", True)
+        if h.stator not in {m.name for m in h.added_masses}:
+            raise SceneError(file, "housing.stator", "the name of one of housing.added_masses "
+                             "(the motor reaction acts where the stator is)", h.stator)
     if scene.housing is not None and scene.scene.model == "torsion":
         raise SceneError(file, "housing", "no housing in a torsion-only scene "
                          "(bearings carry no torque)")
