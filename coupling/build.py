@@ -94,19 +94,47 @@ def build_rotor(scene: Scene, modes=None) -> RotorModel:
             raise SceneError(scene.source, f"bearings[{i}].seat",
                              "a seat of the housing's modes file: "
                              + ", ".join(modes.seat_names), scene.bearings[i].seat)
-        block = housing_block(modes, seats)
+        h = scene.housing
+        try:
+            block = housing_block(modes, seats, h.residual_flexibility if h else False,
+                                  h.suspension_frequency_Hz if h else 0.0,
+                                  h.suspension_damping_ratio if h else 0.0)
+        except ValueError as exc:
+            raise SceneError(scene.source, "housing.residual_flexibility",
+                             f"a usable modes file ({exc})") from None
     model = assemble(shafts, elements, torsion_only=torsion_only, extra_stations=probes,
                      block=block)
     if modes is not None:
         from .modal_housing import add_sensors
 
         add_sensors(model, modes)
+        if scene.housing is not None and scene.housing.motor_reaction:
+            add_motor_reaction(scene, model, modes, elements)
     for name in ("M", "C", "K"):
         if not np.all(np.isfinite(getattr(model, name))):
             raise SceneError(scene.source, "shafts",
                              f"values that give a finite {name} matrix (some magnitudes "
                              "overflow: check lengths, moduli, densities and the module)")
     return model
+
+
+def add_motor_reaction(scene: Scene, model: RotorModel, modes, elements) -> None:
+    """Put the reaction of the motor torque on the stator (housing.stator), about the
+    motor shaft's axis (coupling.modal_housing.MotorReaction)."""
+    from .modal_housing import MotorReaction, stator_rotation_row
+
+    motor = next(e for e in elements if isinstance(e, Motor))
+    stator = next(m for m in scene.housing.added_masses if m.name == scene.housing.stator)
+    shaft = next(s for s in scene.shafts if s.name == motor.shaft)
+    try:
+        psi = stator_rotation_row(modes, stator.box_min_m, stator.box_max_m, shaft.start_m,
+                                  shaft.direction)
+    except ValueError as exc:
+        raise SceneError(scene.source, "housing.stator", f"a stator region of the housing "
+                         f"mesh ({exc}; check its box_min_m/box_max_m)") from None
+    lay = model.layout
+    model.nonlinear.append(MotorReaction(motor, lay.torsion_row(motor.shaft, motor.s), psi,
+                                         lay.extra_indices[:modes.n_modes], lay.n))
 
 
 MAX_DOF = 6000   # the Python engine assembles dense matrices

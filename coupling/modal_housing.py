@@ -16,6 +16,8 @@ strategy of numerics.md, exact in one pass, with no exchange iterations.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from rotor.elements import Nonlinear
@@ -24,21 +26,62 @@ from rotor.model import LinearBlock, RotorModel
 PREFIX = "housing"
 
 
-def modal_omegas(modes) -> np.ndarray:
-    """Natural angular frequencies [rad/s], rigid-body modes set to exactly zero."""
+def modal_omegas(modes, suspension_hz: float = 0.0) -> np.ndarray:
+    """Natural angular frequencies [rad/s]. The rigid-body modes get exactly zero, whatever
+    small frequency the eigensolver returned for them, or 2 pi ``suspension_hz`` when the
+    housing hangs on a suspension (or in the operator's hands)."""
     w = 2 * np.pi * np.asarray(modes.frequencies_hz, float)
-    w = np.where(np.arange(len(w)) < int(modes.n_rigid_modes), 0.0, w)
-    return w
+    rigid = np.arange(len(w)) < int(modes.n_rigid_modes)
+    return np.where(rigid, 2 * np.pi * suspension_hz, w)
 
 
-def housing_block(modes, seats=None) -> LinearBlock:
+def select_modes(modes, n_modes: int | None = None, f_max_hz: float | None = None):
+    """The first ``n_modes`` modes (or those up to ``f_max_hz``), with the residual
+    flexibility of the seats grown by what the dropped elastic modes carried:
+    G_res += sum over dropped i of phi_b,i phi_b,i^T / (m_i w_i^2) (numerics.md). A
+    degenerate pair is never cut in half by ``f_max_hz``; the rigid-body modes are always
+    kept."""
+    f = np.asarray(modes.frequencies_hz, float)
+    n = modes.n_modes if n_modes is None else min(int(n_modes), modes.n_modes)
+    if f_max_hz is not None:
+        n = min(n, int(np.sum(f <= f_max_hz * (1 + 1e-9))))
+    n = max(n, int(modes.n_rigid_modes))
+    if n == modes.n_modes:
+        return modes
+    phi = np.asarray(modes.phi_seats, float).reshape(-1, modes.n_modes)
+    m = np.asarray(modes.modal_masses_kg, float) * np.ones(modes.n_modes)
+    w = 2 * np.pi * f
+    dropped = np.arange(n, modes.n_modes)
+    G = np.asarray(modes.residual_flexibility_m_per_N, float).copy()
+    G += (phi[:, dropped] / (m[dropped] * w[dropped] ** 2)) @ phi[:, dropped].T
+    keep = slice(0, n)
+    cut = lambda a: np.asarray(a)[..., keep] if np.ndim(a) else a  # noqa: E731
+    return dataclasses.replace(
+        modes, frequencies_hz=f[keep], modal_masses_kg=m[keep],
+        damping_ratios=(np.asarray(modes.damping_ratios, float) * np.ones(modes.n_modes))[keep],
+        phi_seats=cut(modes.phi_seats), phi_sensors=cut(modes.phi_sensors),
+        mode_shapes=np.asarray(modes.mode_shapes)[keep], residual_flexibility_m_per_N=G)
+
+
+def housing_block(modes, seats=None, residual_flexibility: bool = False,
+                  suspension_hz: float = 0.0, suspension_damping: float = 0.0) -> LinearBlock:
     """The modal housing as a linear block of the rotor model.
 
     ``seats``: the seat names to expose (default: all of the modes file's seats).
+
+    With ``residual_flexibility``, the seats get static-correction displacements r = V z,
+    z massless DOFs ``housing.res<k>.u`` [m] along the eigenvectors V of G_res (the
+    exposed seats' residual flexibility, coupled between seats) with stiffness
+    1 / eigenvalue. A seat then moves as phi_b q + r, so the modes left out act in series
+    with its bearing (numerics.md, "Residual flexibility").
+
+    ``suspension_hz`` [Hz] and ``suspension_damping`` (ratio) put the rigid-body modes on
+    a soft suspension; the default leaves them free.
     """
     n = int(modes.n_modes)
-    w = modal_omegas(modes)
+    w = modal_omegas(modes, suspension_hz)
     h = np.asarray(modes.damping_ratios, float) * np.ones(n)
+    h = np.where(np.arange(n) < int(modes.n_rigid_modes), suspension_damping, h)
     m = np.asarray(modes.modal_masses_kg, float) * np.ones(n)
     if np.any(m <= 0) or not np.all(np.isfinite(m)):
         raise ValueError("modes file: modal masses must be positive")
@@ -48,9 +91,74 @@ def housing_block(modes, seats=None) -> LinearBlock:
     if missing:
         raise KeyError(f"the modes file has no seat {', '.join(missing)} "
                        f"(it has {', '.join(modes.seat_names)})")
-    rows = {s: phi[list(modes.seat_names).index(s)] for s in wanted}
+    index = [list(modes.seat_names).index(s) for s in wanted]
     names = tuple(f"{PREFIX}.q{i}" for i in range(n))
-    return LinearBlock(names, np.diag(m), np.diag(2 * h * w * m), np.diag(w * w * m), rows)
+    M, C, K = np.diag(m), np.diag(2 * h * w * m), np.diag(w * w * m)
+    rows3 = np.concatenate([np.arange(3 * i, 3 * i + 3) for i in index] or [[]]).astype(int)
+    G = np.asarray(modes.residual_flexibility_m_per_N, float)[np.ix_(rows3, rows3)]
+    if not residual_flexibility or not np.any(G):
+        # (G = 0: every mode is kept, nothing is left out to put in series)
+        rows = {s: phi[i] for s, i in zip(wanted, index)}
+        return LinearBlock(names, M, C, K, rows)
+    G = 0.5 * (G + G.T)
+    lam, V = np.linalg.eigh(G)
+    if lam.min() < -1e-9 * lam.max():
+        raise ValueError("modes file: the residual flexibility of the seats is not positive "
+                         f"semi-definite (eigenvalues {lam.min():.3g} .. {lam.max():.3g} "
+                         "m/N); set housing.residual_flexibility = false")
+    # Static-correction coordinates z along G's flexible directions (a direction with no
+    # flexibility left is rigid and needs none): r = V z, stiffness 1 / lambda.
+    keep = lam > 1e-12 * lam.max()
+    lam, V = lam[keep], V[:, keep]
+    n_r = len(lam)
+    names += tuple(f"{PREFIX}.res{k}.u" for k in range(n_r))
+    M = _blockdiag(M, np.zeros((n_r, n_r)))
+    C = _blockdiag(C, np.zeros((n_r, n_r)))
+    K = _blockdiag(K, np.diag(1.0 / lam))
+    rows = {s: np.hstack([phi[i], V[3 * k:3 * k + 3]])
+            for k, (s, i) in enumerate(zip(wanted, index))}
+    return LinearBlock(names, M, C, K, rows)
+
+
+def _blockdiag(A, B):
+    out = np.zeros((A.shape[0] + B.shape[0],) * 2)
+    out[:A.shape[0], :A.shape[0]] = A
+    out[A.shape[0]:, A.shape[0]:] = B
+    return out
+
+
+def stator_rotation_row(modes, box_min, box_max, axis_point, axis_direction) -> np.ndarray:
+    """psi (n_modes,): the mean rotation [rad per modal coordinate] about the motor axis of
+    the mesh points in the stator's box, psi_i = sum_j (e x r_j) . phi_i(j) / sum_j |e x r_j|^2
+    (r_j from the axis). A torque T about the axis spread over those points as
+    f_j = T (e x r_j) / sum |e x r|^2 has the modal force T psi, and a rigid rotation theta
+    gives psi = theta: the RBE3 rotation of the region, with equal point weights."""
+    X = np.asarray(modes.points, float)
+    inside = np.all((X >= np.asarray(box_min) - 1e-12) & (X <= np.asarray(box_max) + 1e-12),
+                    axis=1)
+    if inside.sum() < 3:
+        raise ValueError(f"only {int(inside.sum())} housing mesh points lie in the stator's box")
+    e = np.asarray(axis_direction, float)
+    e = e / np.linalg.norm(e)
+    r = X[inside] - np.asarray(axis_point, float)
+    t = np.cross(e, r)                                  # (n_p, 3): e x r_j
+    shapes = np.asarray(modes.mode_shapes, float)[:, inside, :]   # (n_modes, n_p, 3)
+    return np.einsum("mpk,pk->m", shapes, t) / np.sum(t * t)
+
+
+class MotorReaction(Nonlinear):
+    """The reaction of the motor torque on the stator, -T_m psi on the modal coordinates:
+    the torque the motor puts into the armature is taken out of the housing."""
+
+    def __init__(self, motor, torsion_row: np.ndarray, psi: np.ndarray, modal_idx: np.ndarray,
+                 n: int):
+        self.name, self.motor, self.w = "motor_reaction", motor, torsion_row
+        self.u = np.zeros(n)
+        self.u[modal_idx] = psi
+
+    def evaluate(self, t, q, v, f_c, f_n):
+        f_n -= self.motor.torque(t, self.w @ v) * self.u
+        return None
 
 
 class HousingSensors(Nonlinear):
@@ -90,13 +198,13 @@ def housed_seats(elements) -> list[str]:
 def add_sensors(model: RotorModel, modes) -> None:
     """Record the sensor accelerations of a model built with :func:`housing_block`."""
     if len(modes.sensor_names):
-        model.reporters.append(HousingSensors(modes, model.layout.extra_indices))
+        model.reporters.append(HousingSensors(modes, model.layout.extra_indices[:modes.n_modes]))
 
 
 def housing_energy(modes, model: RotorModel, q, v) -> float:
     """The housing's own modal energy [J]: sum of m_i (v_i^2 + w_i^2 q_i^2) / 2 (the
     bearings' springs, which also load the modal rows of K, are not part of it)."""
-    i = model.layout.extra_indices
+    i = model.layout.extra_indices[:modes.n_modes]
     m = np.asarray(modes.modal_masses_kg, float) * np.ones(len(i))
     w = modal_omegas(modes)
     return float(0.5 * np.sum(m * (v[i] ** 2 + (w * q[i]) ** 2)))

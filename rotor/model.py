@@ -53,6 +53,7 @@ class RotorModel:
     nonlinear: list[Nonlinear]
     reporters: list[Nonlinear]
     elements: list = field(default_factory=list)
+    block: LinearBlock | None = None       # the appended linear DOFs, as given
 
     @property
     def n(self) -> int:
@@ -164,4 +165,4 @@ def assemble(shafts: list[Shaft], elements: list, torsion_only: bool = False,
         if rep is not None:
             reporters.append(rep)
     reporters = [e for e in nonlinear if type(e).signals is not Nonlinear.signals] + reporters
-    return RotorModel(layout, M, C, K, nonlinear, reporters, list(elements))
+    return RotorModel(layout, M, C, K, nonlinear, reporters, list(elements), block)

@@ -27,7 +27,11 @@ def block_modes(mass, seats: dict, sensors: dict = None, radius=0.1, center=(0.0
     ``radius`` [m] about ``center``: three translations and three rotations (w = 0),
     then ``elastic`` modes, each (frequency [Hz], {point name: (3,) shape [m/sqrt(kg)]})."""
     sensors = sensors or {}
-    points = {**seats, **sensors}
+    # A ring of mesh points about the x axis where the grinder's stator is (x = 0.035 to
+    # 0.085 m), for the motor reaction's stator rotation row.
+    ring = {f"ring{j}": (0.06, 0.03 * np.cos(a), 0.03 * np.sin(a))
+            for j, a in enumerate(np.linspace(0, 2 * np.pi, 8, endpoint=False))}
+    points = {**seats, **sensors, **ring}
     c = np.asarray(center, float)
     inertia = mass * radius ** 2
     n = 6 + len(elastic)
@@ -48,8 +52,9 @@ def block_modes(mass, seats: dict, sensors: dict = None, radius=0.1, center=(0.0
         residual_flexibility_m_per_N=np.zeros((3 * len(seats), 3 * len(seats))),
         sensor_names=sensor_names,
         phi_sensors=np.array([shape[s] for s in sensor_names]).reshape(len(sensors), 3, n),
-        points=np.zeros((0, 3)), cells=np.zeros((0, 4), int), cell_type="tetra",
-        mode_shapes=np.zeros((n, 0, 3)), n_rigid_modes=6, total_mass_kg=mass)
+        points=np.array([ring[p] for p in ring]), cells=np.zeros((0, 4), int),
+        cell_type="tetra", mode_shapes=np.array([shape[p].T for p in ring]).transpose(1, 0, 2),
+        n_rigid_modes=6, total_mass_kg=mass)
 
 
 def grinder_housing(mass, elastic_hz=2.0e4, radius=0.1):
@@ -80,8 +85,7 @@ def test_heavy_rigid_housing_matches_grounded_bearings():
     diffs = []
     for mass in (1e6, 1e7):
         scene, modes = grinder_housing(mass)
-        with pytest.warns(UserWarning, match="not applied yet"):
-            coupled, stats = simulate(short(scene, t_end), modes=modes)
+        coupled, stats = simulate(short(scene, t_end), modes=modes)
         assert stats.status == "ok"
         assert np.array_equal(coupled.t, grounded.t)
         keys = ["bevel_S_m", "bevel_impact_force_N"] + [

@@ -110,9 +110,15 @@ class EnergyAudit:
 
 
 def initial_state(model, t0: float, q0, v0) -> State:
-    """Consistent initial acceleration a0 = M^-1 (f - C v0 - K q0)."""
+    """Consistent initial acceleration a0 = M^-1 (f - C v0 - K q0).
+
+    DOFs without mass (the seats' static corrections) are algebraic: their acceleration
+    starts at zero and their rows must already balance."""
     f_c, f_n, states = model.forces(t0, q0, v0)
-    a0 = np.linalg.solve(model.M, f_c + f_n - model.C @ v0 - model.K @ q0)
+    rhs = f_c + f_n - model.C @ v0 - model.K @ q0
+    massive = np.any(model.M != 0.0, axis=1)
+    a0 = np.zeros(model.n)
+    a0[massive] = np.linalg.solve(model.M[np.ix_(massive, massive)], rhs[massive])
     return State(t0, np.array(q0, float), np.array(v0, float), a0, f_n, states)
 
 
@@ -174,6 +180,8 @@ def integrate(model, stepper, t_end: float, dt: float, q0=None, v0=None, t0: flo
         stats.energy_residual_max_J = audit.residual_max
         stats.energy_scale_J = audit.scale
         stats.factorizations = getattr(stepper, "factorizations", stats.factorizations)
+        if hasattr(stepper, "extra_stats"):
+            stats.extra.update(stepper.extra_stats())
     return stats
 
 
