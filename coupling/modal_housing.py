@@ -130,7 +130,7 @@ def _blockdiag(A, B):
 def stator_rotation_row(modes, box_min, box_max, axis_point, axis_direction) -> np.ndarray:
     """psi (n_modes,): the mean rotation [rad per modal coordinate] about the motor axis of
     the mesh points in the stator's box, psi_i = sum_j (e x r_j) . phi_i(j) / sum_j |e x r_j|^2
-    (r_j from the axis). A torque T about the axis spread over those points as
+    (r_j from the points' centroid; only the axis's direction matters). A torque T about the axis spread over those points as
     f_j = T (e x r_j) / sum |e x r|^2 has the modal force T psi, and a rigid rotation theta
     gives psi = theta: the RBE3 rotation of the region, with equal point weights."""
     X = np.asarray(modes.points, float)
@@ -141,6 +141,10 @@ def stator_rotation_row(modes, box_min, box_max, axis_point, axis_direction) -> 
     e = np.asarray(axis_direction, float)
     e = e / np.linalg.norm(e)
     r = X[inside] - np.asarray(axis_point, float)
+    # Arms from the axis moved to the points' centroid: sum(e x r_j) = 0, so the spread
+    # torque is a pure couple (no net force; the same moment about any point) and a rigid
+    # translation reads no rotation, however unevenly the mesh points sit around the axis.
+    r -= r.mean(axis=0)
     t = np.cross(e, r)                                  # (n_p, 3): e x r_j
     shapes = np.asarray(modes.mode_shapes, float)[:, inside, :]   # (n_modes, n_p, 3)
     return np.einsum("mpk,pk->m", shapes, t) / np.sum(t * t)

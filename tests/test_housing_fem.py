@@ -497,3 +497,66 @@ def test_two_processes_give_the_same_frequencies(grinder_step, grinder_modes, tm
     np.testing.assert_array_equal(two["cells"], one.cells)
     G1 = one.residual_flexibility_m_per_N
     np.testing.assert_allclose(two["G"], G1, rtol=0, atol=1e-6 * np.abs(G1).max())
+
+
+# ------------------------------------------------------ grinder modes in the coupled model
+def test_dropped_modes_join_the_residual_flexibility_as_computed(grinder_step, grinder_modes):
+    """Reference: the housing's own static solve. Keeping 12 of the 20 grinder modes with
+    coupling.modal_housing.select_modes (G_res += dropped phi phi^T / w^2) must give the
+    residual flexibility that the pipeline computes, by inertia relief, for a 12-mode set:
+    within 1e-6 of its largest entry (both are the same static flexibility minus the same
+    kept modes; they differ by the eigensolver's tolerance)."""
+    from coupling.modal_housing import select_modes
+
+    data20, _ = grinder_modes
+    data12, _ = compute(grinder_request(grinder_step, n_modes=12))
+    np.testing.assert_allclose(data20.frequencies_hz[6:12], data12.frequencies_hz[6:12],
+                               rtol=1e-8)
+    G = select_modes(data20, n_modes=12).residual_flexibility_m_per_N
+    G12 = data12.residual_flexibility_m_per_N
+    scale = np.abs(G12).max()
+    print(f"largest difference {np.abs(G - G12).max() / scale:.3g} of max |G_res|")
+    assert np.abs(G - G12).max() < 1e-6 * scale
+
+
+def test_stator_row_turns_with_a_rigid_rotation_of_the_housing(grinder_modes):
+    """Closed form: a rigid rotation of the whole housing about the armature axis (x) by
+    1 rad, built from the six rigid-body modes (least squares on the mesh points), turns
+    the stator region by 1 rad (1e-6), and a rigid translation does not turn it."""
+    from coupling.modal_housing import stator_rotation_row
+
+    data, _ = grinder_modes
+    box = grinder.ADDED_MASSES[0]
+    psi = stator_rotation_row(data, box["box_min_m"], box["box_max_m"], (0, 0, 0), (1, 0, 0))
+    X = data.points
+    shapes = data.mode_shapes[:6].reshape(6, -1).T                 # (3 N, 6)
+    for field, expected in ((np.cross((1.0, 0, 0), X), 1.0),
+                            (np.tile((0.0, 1.0, 0.0), (len(X), 1)), 0.0)):
+        c = np.linalg.lstsq(shapes, field.ravel(), rcond=None)[0]
+        assert np.abs(shapes @ c - field.ravel()).max() < 1e-8 * np.abs(field).max()
+        assert psi[:6] @ c == pytest.approx(expected, abs=1e-6)
+
+
+def test_coupled_grinder_keeps_its_energy_balance(grinder_modes):
+    """Reference: the energy balance T + V - W = E0 (numerics.md, "Energy audit"), with the
+    housing's modal energy and its residual-flexibility springs in T + V and the motor
+    reaction's work in W. The grinder scene on these modes (10 mm mesh, 20 modes, residual
+    flexibility, motor reaction, suspension), 60 ms from switch-on through the first
+    impacts: the largest residual stays below 2e-3 of the energy scale (the grounded rotor
+    shows 4.8e-4 over its 2 s run; contact and the axial knee are not located inside the
+    step, so this is the level of that error, not round-off)."""
+    from coupling.run import simulate
+    from coupling.scene import load_scene
+
+    data, _ = grinder_modes
+    scene = load_scene("grinder")
+    scene = dataclasses.replace(scene, solver=dataclasses.replace(scene.solver, t_end_s=0.06),
+                                output=dataclasses.replace(scene.output, state_interval_s=0.0))
+    result, stats = simulate(scene, modes=data)
+    assert stats.status == "ok"
+    from coupling.build import build_rotor
+
+    assert any(".res" in n for n in build_rotor(scene, data).dof_names)
+    assert np.max(result.signals["bevel_impact_force_N"]) > 10.0
+    print(f"energy residual {stats.energy_residual:.3g} of {stats.energy_scale_J:.3g} J")
+    assert stats.energy_residual < 2e-3
