@@ -3,6 +3,19 @@
 ``result.h5`` holds one dataset per signal at its root (``time_s``, ``<gear>_S_m``,
 ``<gear>_impact_force_N``, ``speed_<shaft>_rad_per_s``, ``bearing_<name>_axial_N``, ...),
 each with a ``unit`` attribute; the unit is also the name's suffix. Any HDF5 tool opens it.
+
+For the ParaView export of a run (coupling.run_export) the file may also hold:
+
+- group ``state``: ``time_s`` (n,) and ``q`` (n, n_dof), the whole displacement vector
+  every ``output.state_interval_s`` [m, rad; modal coordinates in m sqrt(kg)], and
+  ``dof_names`` (n_dof,), also the attribute ``dof_names`` of ``q`` when it fits in an
+  HDF5 attribute (about 4000 names);
+- group ``shafts/<name>``: ``points_m`` (N, 3), the shaft's beam nodes in global
+  coordinates [m], and ``translation_dofs`` (N, 3), the indices in ``q`` of each node's
+  translations u, v, w along the shaft's frame axes (-1 where absent: torsion-only
+  models), with the attribute ``frame`` (3, 3), the rows e1 (axis), e2, e3 in global
+  coordinates. A node's global displacement is ``q[translation_dofs] @ frame``; for a
+  shaft along +x the frame is the identity and u, v, w are the global x, y, z.
 """
 from __future__ import annotations
 
@@ -27,10 +40,18 @@ def unit_of(name: str) -> str:
 
 @dataclass
 class Result:
-    """Recorded signals (name -> 1D array over ``time_s``) and run metadata."""
+    """Recorded signals (name -> 1D array over ``time_s``) and run metadata.
+
+    ``states``: ``{"time_s": (n,), "q": (n, n_dof)}`` stored every state interval, or
+    empty. ``layout``: plain data the export needs (:func:`layout_description`), or empty.
+    ``modes``: the ModesData of the run's housing, or None; in memory only, not written.
+    """
 
     signals: dict[str, np.ndarray]
     meta: dict = field(default_factory=dict)
+    states: dict = field(default_factory=dict)
+    layout: dict = field(default_factory=dict)
+    modes: object = field(default=None, repr=False, compare=False)
 
     @property
     def t(self) -> np.ndarray:
@@ -40,8 +61,33 @@ class Result:
         return [k[:-4] for k in self.signals if k.endswith("_S_m")]
 
 
+def layout_description(layout) -> dict:
+    """What the export needs of a model's DOF map, as plain data: ``dof_names``, and per
+    shaft its beam nodes ``points_m`` (N, 3) [m, global], ``translation_dofs`` (N, 3) (the
+    indices of u, v, w along the shaft's frame, -1 in a torsion-only model) and ``frame``
+    (3, 3) (rows e1, e2, e3, global)."""
+    shafts = {}
+    for name, shaft in layout.shafts.items():
+        d = layout.dofs[name]
+        points = np.array([shaft.point(s) for s in d.beam_x], float).reshape(-1, 3)
+        dofs = np.full((len(d.beam_x), 3), -1, dtype=np.int64)
+        if not layout.torsion_only and d.beam0 >= 0:
+            dofs[:] = [[layout.beam_dof(name, i, k) for k in range(3)]
+                       for i in range(len(d.beam_x))]
+        shafts[name] = {"points_m": points, "translation_dofs": dofs,
+                        "frame": np.array(shaft.frame, float)}
+    return {"dof_names": list(layout.names), "shafts": shafts}
+
+
+def _due(t: float, next_t: float) -> bool:
+    """Whether a sample is due at t when the next one was planned at next_t [s]: within a
+    round-off tolerance, so that a grid of steps that lands on next_t samples there."""
+    return t >= next_t - 1e-12 * max(1.0, t)
+
+
 class Recorder:
-    """The integrator's output callback: samples the model's signals.
+    """The integrator's output callback: samples the model's signals and, for the ParaView
+    export, its whole displacement vector.
 
     Parameters
     ----------
@@ -50,15 +96,25 @@ class Recorder:
         Sampling interval [s]; 0 records every step.
     probes : list of (name, row, quantity)
         Extra signals: ``row @ q`` (or v, a) recorded as ``name``.
+    state_interval : float
+        Interval [s] at which q is stored (first at the initial state); 0 stores none.
     """
 
-    def __init__(self, model, interval: float = 0.0, probes=()):
+    def __init__(self, model, interval: float = 0.0, probes=(), state_interval: float = 0.0):
         self.model, self.interval, self.probes = model, interval, list(probes)
+        self.state_interval = state_interval
         self.columns: dict[str, list] = {}
         self._next = 0.0
+        self._next_state = 0.0
+        self._state_t: list[float] = []
+        self._state_q: list[np.ndarray] = []
 
     def __call__(self, s, info):
-        if self.interval > 0.0 and s.t < self._next - 1e-12 * max(1.0, s.t):
+        if self.state_interval > 0.0 and _due(s.t, self._next_state):
+            self._next_state = s.t + self.state_interval
+            self._state_t.append(s.t)
+            self._state_q.append(np.array(s.q, float))
+        if self.interval > 0.0 and not _due(s.t, self._next):
             return
         self._next = s.t + self.interval
         row = {"time_s": s.t}
@@ -75,7 +131,12 @@ class Recorder:
             self.columns[k].append(value)
 
     def result(self, meta=None) -> Result:
-        return Result({k: np.asarray(v, float) for k, v in self.columns.items()}, meta or {})
+        states = {}
+        if self._state_t:
+            states = {"time_s": np.asarray(self._state_t, float),
+                      "q": np.array(self._state_q, float)}
+        return Result({k: np.asarray(v, float) for k, v in self.columns.items()}, meta or {},
+                      states=states, layout=layout_description(self.model.layout))
 
 
 def write_h5(result: Result, path: Path) -> None:
@@ -88,15 +149,47 @@ def write_h5(result: Result, path: Path) -> None:
         for k, v in result.meta.items():
             if isinstance(v, (str, int, float, bool)):
                 f.attrs[k] = v
+        if result.states:
+            g = f.create_group("state")
+            g.create_dataset("time_s", data=result.states["time_s"]).attrs["unit"] = "s"
+            q = g.create_dataset("q", data=result.states["q"], compression="gzip",
+                                 compression_opts=4)
+            names = np.array(result.layout.get("dof_names", []), dtype=h5py.string_dtype())
+            g.create_dataset("dof_names", data=names)
+            try:
+                q.attrs["dof_names"] = names
+            except RuntimeError:     # beyond HDF5's 64 kB attribute header: the dataset only
+                pass
+            q.attrs["unit"] = "m, rad (per DOF); modal coordinates m sqrt(kg)"
+        for name, shaft in result.layout.get("shafts", {}).items():
+            g = f.create_group(f"shafts/{name}")
+            g.create_dataset("points_m", data=shaft["points_m"]).attrs["unit"] = "m"
+            dofs = g.create_dataset("translation_dofs", data=shaft["translation_dofs"])
+            dofs.attrs["axes"] = "node, shaft frame direction (u, v, w); -1: no such DOF"
+            g.attrs["frame"] = shaft["frame"]
 
 
 def read_h5(path: Path) -> Result:
     import h5py
 
     with h5py.File(path, "r") as f:
-        signals = {k: f[k][()] for k in f.keys()}
+        signals = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
         meta = dict(f.attrs)
-    return Result(signals, meta)
+        states, layout = {}, {}
+        if "state" in f:
+            q = f["state/q"]
+            states = {"time_s": f["state/time_s"][()], "q": q[()]}
+            names = f["state/dof_names"][()] if "dof_names" in f["state"] \
+                else q.attrs.get("dof_names", [])
+            layout["dof_names"] = [n.decode() if isinstance(n, bytes) else str(n)
+                                   for n in names]
+        if "shafts" in f:
+            layout["shafts"] = {
+                name: {"points_m": g["points_m"][()],
+                       "translation_dofs": g["translation_dofs"][()],
+                       "frame": np.asarray(g.attrs.get("frame", np.eye(3)), float)}
+                for name, g in f["shafts"].items()}
+    return Result(signals, meta, states=states, layout=layout)
 
 
 def contact_pattern(t: np.ndarray, force: np.ndarray) -> dict:

@@ -92,7 +92,8 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
     model = build_rotor(scene, modes)
     sv = scene.solver
     stepper = SCHEMES[sv.scheme](model, rtol=sv.rtol, max_iterations=sv.max_iterations)
-    recorder = Recorder(model, scene.output.sample_interval_s, probes_of(scene, model))
+    recorder = Recorder(model, scene.output.sample_interval_s, probes_of(scene, model),
+                        state_interval=scene.output.state_interval_s)
     try:
         stats = integrate(model, stepper, t_end or sv.t_end_s, dt or sv.dt_s,
                           max_halvings=sv.max_halvings, on_step=recorder, progress=progress)
@@ -104,7 +105,9 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
     if modes is not None:
         meta.update(coupling=scene.housing.coupling, housing_modes=int(modes.n_modes),
                     housing_rigid_modes=int(modes.n_rigid_modes))
-    return recorder.result(meta), stats
+    result = recorder.result(meta)
+    result.modes = modes
+    return result, stats
 
 
 def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
@@ -135,6 +138,19 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
 
         gears = {g.name: g.backlash_m for g in scene.gears}
         files += write_plots(result, gears, out_dir, scene.output.zoom_window_s)
+    if scene.output.paraview and result.states:
+        from .run_export import export_run, window_within
+
+        o = scene.output
+        window, note = window_within(o.paraview_window_s or o.zoom_window_s,
+                                     result.states["time_s"])
+        if note:
+            say(note)
+        try:
+            files += export_run(result, result.modes, out_dir, o.paraview_frame_interval_s,
+                                window, say=say)
+        except GearsInputError as exc:          # the run's own files are written already
+            say(f"the ParaView files of the run were not written: {exc}")
     if failure is not None:
         failure.partial = RunOutput(result, summary, files)
         raise failure
