@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import logging
 import sys
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
@@ -15,7 +14,8 @@ from typing import Callable, Optional
 from rotor.integrators import SCHEMES, IntegrationError, integrate
 
 from .build import build_rotor
-from .errors import GearsError, GearsInputError, GearsRunError, SceneWarning
+from .errors import GearsInputError, GearsRunError
+from .partitioned import RELAXATIONS, PartitionedStepper
 from .results import Recorder, Result, summarize, write_h5, write_summary
 from .scene import Scene
 
@@ -40,7 +40,6 @@ def tell(message: str) -> None:
 
 
 MODES_FILE = "housing-modes.h5"
-STRATEGIES = ("condensed",)      # fixed-point and Aitken: not yet
 
 
 def modes_path(scene: Scene, cache_dir: Path) -> Path:
@@ -76,38 +75,49 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
     regenerated when missing or stale. The coupling is the condensed (monolithic) one:
     the modal coordinates are DOFs of the same Newmark system as the rotor.
     """
+    modes_file = None
     if scene.housing is not None:
-        if scene.housing.coupling not in STRATEGIES:
-            raise GearsError(f"{scene.source}: housing.coupling: the {scene.housing.coupling!r} "
-                             "strategy is not available yet; use 'condensed'")
-        for key, what in (("residual_flexibility", "the residual flexibility of the modes "
-                           "left out"), ("motor_reaction", "the motor reaction on the housing")):
-            if getattr(scene.housing, key):
-                warnings.warn(f"{scene.source}: housing.{key}: {what} is not applied yet; "
-                              "the run goes on without it", SceneWarning, stacklevel=2)
         if modes is None:
+            modes_file = modes_path(scene, cache_dir or Path("results") / scene.name)
             modes = housing_modes(scene, cache_dir or Path("results") / scene.name, say)
     else:
         modes = None
     model = build_rotor(scene, modes)
     sv = scene.solver
-    stepper = SCHEMES[sv.scheme](model, rtol=sv.rtol, max_iterations=sv.max_iterations)
+    stepper = make_stepper(scene, model)
     recorder = Recorder(model, scene.output.sample_interval_s, probes_of(scene, model),
                         state_interval=scene.output.state_interval_s)
     try:
         stats = integrate(model, stepper, t_end or sv.t_end_s, dt or sv.dt_s,
                           max_halvings=sv.max_halvings, on_step=recorder, progress=progress)
     except IntegrationError as exc:
-        result = recorder.result({"scene": scene.name, "status": "failed"})
+        meta = {"scene": scene.name, "status": "failed"}
+        if modes_file is not None:
+            meta["modes_file"] = str(Path(modes_file).resolve())
+        result = recorder.result(meta)
+        result.modes = modes
         raise GearsRunError(f"{scene.name}: the run stopped at t = {exc.t:.6g} s: {exc}",
                             partial=(result, exc.stats)) from None
     meta = {"scene": scene.name, "status": "ok"}
     if modes is not None:
         meta.update(coupling=scene.housing.coupling, housing_modes=int(modes.n_modes),
                     housing_rigid_modes=int(modes.n_rigid_modes))
+        if modes_file is not None:
+            meta["modes_file"] = str(Path(modes_file).resolve())
     result = recorder.result(meta)
     result.modes = modes
     return result, stats
+
+
+def make_stepper(scene: Scene, model):
+    """The scene's time stepper: its scheme, or the partitioned Newmark exchange when the
+    housing's coupling is 'fixed-point' or 'aitken'."""
+    sv, h = scene.solver, scene.housing
+    if h is not None and model.block is not None and h.coupling in RELAXATIONS:
+        return PartitionedStepper(model, h.coupling, h.interface_rtol,
+                                  h.max_interface_iterations, h.aitken_initial_relaxation,
+                                  rtol=sv.rtol, max_iterations=sv.max_iterations)
+    return SCHEMES[sv.scheme](model, rtol=sv.rtol, max_iterations=sv.max_iterations)
 
 
 def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
@@ -129,7 +139,9 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
         result, stats = exc.partial
     summary = summarize(result, stats)
     summary = {"scene": scene.name, "engine": "python", "scheme": scene.solver.scheme,
-               "dt_s": scene.solver.dt_s, **summary}
+               "dt_s": scene.solver.dt_s, **summary, **stats.extra}
+    if scene.housing is not None:
+        summary.setdefault("coupling", scene.housing.coupling)
     files = [out_dir / "result.h5", out_dir / "summary.json"]
     write_h5(result, files[0])
     write_summary(summary, files[1])
