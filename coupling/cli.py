@@ -338,6 +338,61 @@ def cmd_bench(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- study
+def cmd_study(args) -> int:
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    out = Path(args.output or Path("results") / f"study-{args.what}-{scene.name}")
+    if scene.housing is None:
+        raise GearsInputError(f"{scene.source}: housing: expected a [housing] section "
+                              f"(gears study {args.what} varies the housing's modes)")
+    if args.what == "modes":
+        from .mode_study import markdown_table, study_modes, write_study
+
+        counts = _int_list(args.counts, "--counts")
+        _say(f"gears study modes: {scene.name!r}, {', '.join(map(str, counts))} modes, with and "
+             f"without the residual flexibility, {args.t_end:g} s each; output in {out}/")
+        study = study_modes(scene, counts, args.t_end, args.window, out, say=_say)
+        files = write_study(study, out)
+        _say("\n" + markdown_table(study))
+    else:
+        from .calibration import calibrate, write_calibration
+
+        torques = _float_list(args.stall_torques, "--stall-torques")
+        coefficients = _float_list(args.coefficients, "--coefficients")
+        _say(f"gears study calibrate: {scene.name!r}, T_s in {torques} N m x losses[{args.loss}] "
+             f"in {coefficients}, against the paper's 240 N and 30 N; output in {out}/")
+        from .run import housing_modes, modes_path
+
+        housing_modes(scene, out, say=_say)
+        study = calibrate(scene, torques, args.loss, coefficients,
+                          modes_file=str(modes_path(scene, out)), workers=args.workers, say=_say)
+        files = write_calibration(study, out)
+        b = study["best"]
+        _say(f"best: T_s = {b['stall_torque_Nm']:g} N m, {args.loss} = {b['coefficient']:g} "
+             f"(peak {b['peak_impact_force_N']:.0f} N, steady {b['steady_impact_force_N']:.0f} N)")
+    _say(f"gears study {args.what}: wrote {', '.join(str(f) for f in files)}")
+    return 0
+
+
+def _float_list(text: str, option: str) -> list[float]:
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        values = []
+    if not values:
+        raise GearsInputError(f"{option}: expected comma-separated numbers, got {text!r}")
+    return values
+
+
+def _int_list(text: str, option: str) -> list[int]:
+    values = _float_list(text, option)
+    if any(v != int(v) or v < 1 for v in values):
+        raise GearsInputError(f"{option}: expected comma-separated positive integers, got {text!r}")
+    return [int(v) for v in values]
+
+
 # ------------------------------------------------------------------------------ test
 def cmd_test(args) -> int:
     root = Path(__file__).resolve().parents[1]
@@ -447,6 +502,31 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--mesh-size", type=float, help="global mesh size [m]")
     b.add_argument("--repeats", type=int, default=3, help="repeats (the median is reported)")
     b.set_defaults(func=cmd_bench)
+
+    st = sub.add_parser("study", help="parameter studies of a housed scene",
+                        description="`gears study modes SCENE`: how the bearing forces, the "
+                                    "impact force and the housing acceleration converge with the "
+                                    "number of housing modes, with and without the residual "
+                                    "flexibility (mode_study.json, mode_study.md). `gears study "
+                                    "calibrate SCENE`: a grid of the motor's stall torque and one "
+                                    "loss coefficient scored against the paper's impact forces "
+                                    "(calibration.json, calibration.md).")
+    st.add_argument("what", choices=["modes", "calibrate"], help="which study")
+    st.add_argument("scene", nargs="?", default="grinder", help="scene with a [housing]")
+    st.add_argument("-o", "--output", help="output folder (default results/study-WHAT-SCENE)")
+    st.add_argument("--counts", default="12,18,24,30,40,60",
+                    help="modes: mode counts to keep, the largest computed once")
+    st.add_argument("--t-end", type=float, default=0.5, help="modes: end time of each run [s]")
+    st.add_argument("--window", type=float, default=0.2,
+                    help="modes: the peaks are taken over the last WINDOW seconds [s]")
+    st.add_argument("--stall-torques", default="0.6,0.7,0.8",
+                    help="calibrate: motor stall torques T_s [N m]")
+    st.add_argument("--loss", default="fan", help="calibrate: the loss whose coefficient varies")
+    st.add_argument("--coefficients", default="7.5e-8,3e-8,1e-8",
+                    help="calibrate: its coefficients [SI units of that loss]")
+    st.add_argument("--workers", type=int, default=0,
+                    help="calibrate: parallel runs (default one per core)")
+    st.set_defaults(func=cmd_study)
 
     s = sub.add_parser("scenes", help="list the built-in scenes",
                        description="List the scenes shipped with GEARS.")

@@ -16,6 +16,8 @@ SUBCOMMANDS = {
     "demo": ["grinder start-up", "--output"],
     "test": ["Run the whole test suite", "pytest"],
     "scenes": ["List the scenes shipped with GEARS"],
+    "study": ["gears study modes SCENE", "calibrate SCENE", "--counts",
+              "--stall-torques", "--loss"],
 }
 FENICSX = ("dolfinx", "petsc4py", "slepc4py", "ufl", "basix", "ffcx", "gmsh")
 
@@ -245,3 +247,16 @@ def test_scenes_lists_builtin_scenes_with_descriptions(capsys):
     assert len(out.splitlines()) == len(builtin_scenes())
     line = next(line for line in out.splitlines() if line.startswith("gear-pair "))
     assert "Two inertias on a spur mesh with backlash" in line
+
+
+# ------------------------------------------------------------------------------ study
+@pytest.mark.parametrize("argv, words", [
+    (["study", "modes", "gear-pair"], "housing: expected a [housing] section"),
+    (["study", "modes", "grinder", "--counts", "12,x"], "--counts: expected comma-separated"),
+    (["study", "modes", "grinder", "--counts", "0,12"], "positive integers"),
+    (["study", "calibrate", "grinder", "--stall-torques", ""], "--stall-torques: expected"),
+], ids=["no-housing", "not-a-number", "zero-modes", "no-torques"])
+def test_study_with_bad_input_exits_2_before_computing(argv, words, tmp_path, capsys):
+    assert main(argv + ["-o", str(tmp_path / "out")]) == 2
+    assert words in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
