@@ -151,6 +151,8 @@ def check_size(scene: Scene, torsion_only: bool) -> None:
         attached[g.gear.shaft] += 1
     n = sum((0 if torsion_only else 5 * (s.beam_elements + attached[s.name] + 1))
             + s.torsion_elements + 1 for s in scene.shafts)
+    if scene.housing is not None:       # modal coordinates, seat static corrections
+        n += (scene.housing.n_modes or 0) + 3 * len(scene.housing.seats)
     if n > MAX_DOF:
         raise SceneError(scene.source, "shafts",
                          f"at most {MAX_DOF} DOF in all (this scene needs about {n}; lower "

@@ -97,11 +97,26 @@ def describe_scene(scene) -> str:
         left.append("no housing: bearings are grounded, nothing of FEniCSx is imported or built")
     else:
         h = scene.housing
-        left.append(f"housing coupled by '{h.coupling}' through its modes file (computed "
-                    "with FEniCSx only when missing or stale)")
-        if h.residual_flexibility or h.motor_reaction:
-            left.append("not applied yet: residual flexibility in series with the bearings, "
-                        "motor reaction on the housing")
+        how = {"condensed": "condensed (modal coordinates solved with the rotor, no exchange)",
+               "fixed-point": "fixed-point exchange of seat motion and bearing forces",
+               "aitken": "Aitken-relaxed exchange of seat motion and bearing forces"}[h.coupling]
+        lines.append(f"housing: {h.cad} ({h.formulation}), "
+                     + (f"{h.n_modes} modes" if h.n_modes else "")
+                     + (f" up to {h.f_max_Hz:g} Hz" if h.f_max_Hz else "")
+                     + f", coupling {how}")
+        if h.n_modes:
+            lines.append(f"  adds {h.n_modes} modal DOF"
+                         + (f" and up to {3 * len(h.seats)} static-correction DOF at the seats"
+                            if h.residual_flexibility else "") + " to the rotor's")
+        lines.append("  residual flexibility of the modes left out: "
+                     + ("in series with each bearing" if h.residual_flexibility else "off"))
+        lines.append("  motor reaction: " + (f"on the stator ({h.stator})" if h.motor_reaction
+                                             else "off (the housing feels no motor torque)"))
+        lines.append("  rigid-body modes: " + (
+            f"on a {h.suspension_frequency_Hz:g} Hz suspension (damping ratio "
+            f"{h.suspension_damping_ratio:g})" if h.suspension_frequency_Hz else "free"))
+        left.append(f"the housing's FE model: only its modes file is used (computed with "
+                    "FEniCSx only when missing or stale)")
     if lay.torsion_only:
         left.append("torsion only: no axial, lateral or bending DOFs; bearings carry no torque "
                     "and are left out; Delta B = 0")
