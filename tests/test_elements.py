@@ -110,3 +110,35 @@ def test_iterations_per_step_stay_flat_as_dt_shrinks():
         stats = integrate(model, NewmarkStepper(model, rtol=1e-8), 3e-3, dt)
         means.append(stats.mean_iterations)
     assert means[1] <= means[0] + 0.2, means
+
+
+def test_a_diverging_iterate_does_not_loosen_the_convergence_test():
+    """Regression (found by the generalized-alpha review): the force scale that a group at
+    rest is judged against was raised by rejected, diverging iterates, so the halves of a
+    failed step accepted an unconverged predictor. One DOF on a softening cubic spring
+    (k3 = 1e12, no tangent) from x0 = 1 at dt = 0.1: the run must stop clearly, never
+    return a state of 5e9 m as converged."""
+    from rotor.elements import Nonlinear
+    from rotor.integrators import IntegrationError, NewmarkStepper, integrate
+    from rotor.layout import Layout
+    from rotor.model import RotorModel
+    from rotor.shaft import Shaft
+
+    class Cubic(Nonlinear):
+        name = "cubic"
+
+        def evaluate(self, t, q, v, f_c, f_n):
+            f_c += 1e12 * q ** 3
+            return None
+
+    lay = Layout([Shaft("s", 0.1, 0.01, 2e11, 8e10, rho=1.0, torsion_elements=0)], {"s": []},
+                 True)
+    model = RotorModel(lay, np.eye(1), np.zeros((1, 1)), np.eye(1), [Cubic()], [])
+    finals = []
+    try:
+        integrate(model, NewmarkStepper(model), 0.1, 0.1, np.ones(1), np.zeros(1),
+                  max_halvings=2, on_step=lambda s, info: finals.append(s.q[0]))
+    except IntegrationError as exc:
+        assert "did not converge" in str(exc) or "non-finite" in str(exc)
+    else:
+        assert abs(finals[-1]) < 10.0, finals[-1]

@@ -118,7 +118,9 @@ class NewmarkStepper:
         aM, aC, aK = self._abs
         b = self.beta
         acc = (np.abs(delta) + dt * np.abs(s0.v)) / (b * dt * dt) + (0.5 / b) * np.abs(s0.a)
-        return 64 * np.finfo(float).eps * (aM @ acc + aC @ np.abs(v1) + aK @ np.abs(q1))
+        # |q0| + |delta| rather than |q1|: q0 + delta carries eps |q0| even when it cancels.
+        q_size = np.abs(s0.q) + np.abs(delta)
+        return 64 * np.finfo(float).eps * (aM @ acc + aC @ np.abs(v1) + aK @ q_size)
 
     def _converged(self, r, terms, correction, delta, roundoff) -> bool:
         """Residual and correction tests per DOF group; see the module docstring.
@@ -132,16 +134,19 @@ class NewmarkStepper:
         scale = np.zeros_like(r)
         for x in terms:
             scale = np.maximum(scale, np.abs(x))
+        floors = list(self._scale_floor)
         for i, g in enumerate(self._groups):
             s = scale[g].max()
             # Remember the force level seen so far, so that a group at rest (all forces
             # ~0 at this instant) is judged against the run's scale, not against zero.
-            self._scale_floor[i] = max(self._scale_floor[i], 1e-6 * s)
-            tol = self.rtol * max(s, self._scale_floor[i]) + 1e-300
+            # Only accepted states raise it: a diverging iterate must not loosen the test.
+            floors[i] = max(floors[i], 1e-6 * s)
+            tol = self.rtol * max(s, floors[i]) + 1e-300
             res = np.abs(r[g]).max()
             if res > tol:
                 return False
             if correction is not None and res > 1e-3 * tol:
                 if np.abs(correction[g]).max() > self.rtol * np.abs(delta[g]).max():
                     return False
+        self._scale_floor = floors
         return True
