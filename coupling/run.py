@@ -117,7 +117,8 @@ def make_stepper(scene: Scene, model):
         return PartitionedStepper(model, h.coupling, h.interface_rtol,
                                   h.max_interface_iterations, h.aitken_initial_relaxation,
                                   rtol=sv.rtol, max_iterations=sv.max_iterations)
-    return SCHEMES[sv.scheme](model, rtol=sv.rtol, max_iterations=sv.max_iterations)
+    extra = {"rho_inf": sv.rho_inf} if sv.scheme == "generalized-alpha" else {}
+    return SCHEMES[sv.scheme](model, rtol=sv.rtol, max_iterations=sv.max_iterations, **extra)
 
 
 def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,

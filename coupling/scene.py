@@ -347,7 +347,13 @@ class HousingSpec:
 class SolverSpec:
     dt_s: float = key("time step", unit="s", gt=0.0, plausible=(1e-9, 1e-2))
     t_end_s: float = key("end time", unit="s", gt=0.0)
-    scheme: str = key("time-stepping scheme", default="newmark", choices=("newmark",))
+    scheme: str = key("time-stepping scheme: 'newmark' (the paper's average acceleration), "
+                      "'generalized-alpha' (Chung-Hulbert, numerical damping set by rho_inf) "
+                      "or 'bathe' (composite trapezoidal / 3-point backward Euler)",
+                      default="newmark", choices=("newmark", "generalized-alpha", "bathe"))
+    rho_inf: float = key("generalized-alpha: spectral radius at infinite frequency (1: no "
+                         "numerical damping, as Newmark; 0: the most)", default=0.9, ge=0.0,
+                         le=1.0)
     rtol: float = key("relative tolerance of the unbalanced force and the increment",
                       default=1e-8, gt=0.0, lt=1e-2)
     max_iterations: int = key("iterations per step before the step is halved", default=30,
@@ -483,6 +489,10 @@ def _check_references(scene: Scene, file: str) -> None:
         raise SceneError(file, "output.paraview_window_s", "[start, end] with end > start",
                          list(window))
     h = scene.housing
+    if h is not None and h.coupling in ("fixed-point", "aitken") and scene.solver.scheme != "newmark":
+        raise SceneError(file, "housing.coupling", f"'condensed' with solver.scheme = "
+                         f"{scene.solver.scheme!r} (the fixed-point and Aitken exchanges run "
+                         "Newmark's scheme only)", h.coupling)
     if h is not None and h.motor_reaction:
         if scene.motor is None:
             raise SceneError(file, "housing.motor_reaction", "false in a scene without a "

@@ -156,3 +156,27 @@ def test_output_folder_that_is_a_file_is_a_clean_input_error(tmp_path):
     blocker.write_text("x")
     with pytest.raises(GearsInputError, match="folder GEARS can write to"):
         run_scene(short("gear-pair", 1e-3), blocker)
+
+
+@pytest.mark.parametrize("scheme, extra", [("generalized-alpha", "rho_inf = 0.8\n"),
+                                           ("bathe", "")])
+def test_each_scheme_is_selectable_in_the_scene(scheme, extra, tmp_path):
+    """solver.scheme picks the stepper: the gear-pair scene, 20 ms through its first
+    impacts, runs with each scheme and agrees with Newmark on S to 2 % of B0 at dt = 10 us
+    (all are second order; reference: the Newmark run, whose own error is measured in
+    test_schemes and test_gear_impact)."""
+    import dataclasses
+
+    from coupling.run import simulate
+    from coupling.scene import parse_scene
+
+    text = resolve_scene_path("gear-pair").read_text()
+    text = text.replace("[solver]\n", f"[solver]\nscheme = \"{scheme}\"\n{extra}")
+    scene = parse_scene(text, "gear-pair-scheme.toml")
+    assert scene.solver.scheme == scheme
+    short = dataclasses.replace(scene.solver, t_end_s=0.02)
+    other, stats = simulate(dataclasses.replace(scene, solver=short))
+    ref, _ = simulate(dataclasses.replace(scene, solver=dataclasses.replace(short, scheme="newmark")))
+    B0 = scene.gears[0].backlash_m
+    assert np.max(np.abs(ref.signals["mesh_impact_force_N"])) > 1.0        # impacts
+    assert np.max(np.abs(other.signals["mesh_S_m"] - ref.signals["mesh_S_m"])) < 0.02 * B0
