@@ -166,14 +166,21 @@ def cmd_demo(args) -> int:
     scene = load_scene("grinder")
     out = Path(args.output)
     _say("gears demo: the grinder start-up of the paper: built-in housing CAD -> modes "
-         "(cached) -> coupled rotor-housing start-up -> plots, summary")
+         "(cached) -> coupled rotor-housing start-up -> plots, summary, ParaView files")
     _say(describe_scene(scene))
     run = run_scene(scene, out, progress=_progress(scene.solver.t_end_s), say=_say)
     _say("")
     _print_summary(run.summary, paper=True)
     _say(f"\ngears demo: {time.perf_counter() - t0:.1f} s in all; files in {out}/:")
-    for f in run.files:
-        _say(f"  {f}")
+    groups = (("summary and signals", lambda f: f.suffix in (".json", ".h5")
+               and not f.name.startswith("run_")),
+              ("plots", lambda f: f.suffix == ".png"),
+              ("ParaView (open the .xdmf files and press play)",
+               lambda f: f.name.startswith("run_") and f.suffix == ".xdmf"))
+    for title, pick in groups:
+        names = [f.name for f in run.files if pick(Path(f))]
+        if names:
+            _say(f"  {title}: {', '.join(names)}")
     return 0
 
 
@@ -357,7 +364,11 @@ def cmd_bench(args) -> int:
 def cmd_study(args) -> int:
     from .scene import load_scene
 
-    scene = load_scene(args.scene)
+    if args.what in ("accuracy", "stability"):
+        return _study_numerics(args)
+    if len(args.scene) > 1:
+        raise GearsInputError(f"gears study {args.what}: one scene, got {' '.join(args.scene)}")
+    scene = load_scene(args.scene[0] if args.scene else "grinder")
     out = Path(args.output or Path("results") / f"study-{args.what}-{scene.name}")
     if scene.housing is None:
         raise GearsInputError(f"{scene.source}: housing: expected a [housing] section "
@@ -387,6 +398,32 @@ def cmd_study(args) -> int:
         b = study["best"]
         _say(f"best: T_s = {b['stall_torque_Nm']:g} N m, {args.loss} = {b['coefficient']:g} "
              f"(peak {b['peak_impact_force_N']:.0f} N, steady {b['steady_impact_force_N']:.0f} N)")
+    _say(f"gears study {args.what}: wrote {', '.join(str(f) for f in files)}")
+    return 0
+
+
+def _study_numerics(args) -> int:
+    out = Path(args.output or Path("results") / f"study-{args.what}")
+    if args.what == "accuracy":
+        from .accuracy_study import problems, study, write_report
+
+        known = [p.name for p in problems(quick=False)]
+        unknown = [s for s in args.scene if s not in known]
+        if unknown:
+            raise GearsInputError(f"gears study accuracy: no problem {', '.join(unknown)} "
+                                  f"(the ladder has {', '.join(known)})")
+        _say(f"gears study accuracy: {', '.join(args.scene or known)}; output in {out}/")
+        result = study(quick=args.quick, repeats=1 if args.quick else args.repeats,
+                       only=args.scene or None, say=_say)
+        files = write_report(result, out)
+    else:
+        from .stability_study import run_stability
+
+        if args.scene:
+            raise GearsInputError("gears study stability: takes no scene (it runs its own "
+                                  "suite of cases)")
+        _say(f"gears study stability: output in {out}/")
+        files = run_stability(out, quick=args.quick, say=_say)
     _say(f"gears study {args.what}: wrote {', '.join(str(f) for f in files)}")
     return 0
 
@@ -525,9 +562,21 @@ def parser() -> argparse.ArgumentParser:
                                     "flexibility (mode_study.json, mode_study.md). `gears study "
                                     "calibrate SCENE`: a grid of the motor's stall torque and one "
                                     "loss coefficient scored against the paper's impact forces "
-                                    "(calibration.json, calibration.md).")
-    st.add_argument("what", choices=["modes", "calibrate"], help="which study")
-    st.add_argument("scene", nargs="?", default="grinder", help="scene with a [housing]")
+                                    "(calibration.json, calibration.md). `gears study "
+                                    "accuracy [PROBLEM...]`: error against run time for every "
+                                    "scheme (report.md, work_precision.png, convergence.png, "
+                                    "results.csv). `gears study stability`: stiff and extreme "
+                                    "cases (stability.md, stability.csv).")
+    st.add_argument("what", choices=["modes", "calibrate", "accuracy", "stability"],
+                    help="which study")
+    st.add_argument("scene", nargs="*",
+                    help="modes, calibrate: a scene with a [housing] (default grinder); "
+                         "accuracy: the problems of the ladder to run (clearance, gear-pair, "
+                         "grinder; default all)")
+    st.add_argument("--quick", action="store_true",
+                    help="accuracy, stability: the short versions the tests run")
+    st.add_argument("--repeats", type=int, default=3,
+                    help="accuracy: timed runs after the warm-up (the median is reported)")
     st.add_argument("-o", "--output", help="output folder (default results/study-WHAT-SCENE)")
     st.add_argument("--counts", default="12,18,24,30,40,60",
                     help="modes: mode counts to keep, the largest computed once")

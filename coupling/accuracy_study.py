@@ -1,0 +1,405 @@
+"""Error against run time (``gears study accuracy``; numerics.md, "Error against run time").
+
+A ladder of problems with trustworthy references:
+
+- ``clearance``: the one-DOF clearance oscillator (two inertias on a spur mesh with
+  backlash, contact damping ratio 0.1), against its exact piecewise solution
+  (coupling.clearance_exact);
+- ``gear-pair``: the built-in torsional gear pair through its first impacts;
+- ``grinder``: the grinder rotor on grounded bearings (``grinder-rigid``) through its first
+  impacts.
+
+For the last two the reference is a very fine event-located Newmark run, confirmed by an
+independent method (coupling.ivp_reference: scipy's solve_ivp with events, tight
+tolerance); the agreement of the two is part of the report. For each problem, scheme and
+dt: the largest error of S over B0, the error of the peak impact force, the largest error
+of the contact onset times, the energy-balance residual, the wall time (one warm-up run,
+then the median of ``repeats``), iterations per step and factorizations. solve_ivp also
+runs as a peer, with its tolerance as the parameter along its line.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import statistics
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from rotor.elements import Disk
+from rotor.gear import GearImpact, GearPair
+from rotor.integrators import SCHEMES, integrate
+from rotor.model import assemble
+from rotor.shaft import Shaft
+
+from .clearance_exact import evaluate, exact_clearance
+from .ivp_reference import integrate_ivp
+
+# The clearance oscillator: the grinder's pair (module 1 mm, 14/35), torsion only.
+R_P, R_G = 0.007, 0.0175            # pitch radii [m]
+J_P, J_G = 6.9e-5, 1.98e-4          # armature side and spindle side [kg m^2]
+K_MESH = 680000.0                   # paper's contact spring [N/m]
+CLEARANCE_B0, CLEARANCE_V0, CLEARANCE_ZETA = 1e-4, 0.2, 0.1     # [m], [m/s], [-]
+
+
+def mesh_omega() -> float:
+    """Contact frequency sqrt(k (r_p^2/J_p + r_g^2/J_g)) [rad/s] of the clearance pair."""
+    return math.sqrt(K_MESH * (R_P ** 2 / J_P + R_G ** 2 / J_G))
+
+
+def clearance_pair(B0=CLEARANCE_B0, zeta=CLEARANCE_ZETA, speed_p=CLEARANCE_V0 / R_P):
+    """Two inertias on a spur mesh, torsion only; ``zeta`` is the contact damping ratio."""
+    m_eff = 1.0 / (R_P ** 2 / J_P + R_G ** 2 / J_G)
+    c = 2.0 * zeta * mesh_omega() * m_eff
+    shafts = [Shaft("p", 0.01, 0.01, 2e11, 8e10, rho=1e-3, torsion_elements=0,
+                    initial_speed=speed_p),
+              Shaft("g", 0.01, 0.01, 2e11, 8e10, rho=1e-3, start=(0.0, R_P + R_G, 0.0),
+                    torsion_elements=0)]
+    pair = GearPair("mesh", "spur", "p", 0.005, 14, "g", 0.005, 35, 0.001,
+                    math.radians(20.0), K_MESH, B0, c)
+    return assemble(shafts, [Disk("jp", "p", 0.005, 0.0, J_P), Disk("jg", "g", 0.005, 0.0, J_G),
+                             pair], torsion_only=True)
+
+
+@dataclass
+class Trace:
+    """What a run is judged on, sampled at its step times."""
+
+    t: np.ndarray
+    S: np.ndarray            # relative displacement [m]
+    F: np.ndarray            # impact force magnitude (forward + reverse) [N]
+    pen: np.ndarray          # (n_t, 2) penetration of each flank [m] (onsets: crossings of 0)
+
+
+def _observe(model) -> tuple[Callable, dict]:
+    gear = next(e for e in model.nonlinear if isinstance(e, GearImpact))
+    rows = {"t": [], "S": [], "F": [], "pen": []}
+
+    def on_step(s, info):
+        sig = gear.signals(s.t, s.q, s.v, s.a)
+        rows["t"].append(s.t)
+        rows["S"].append(sig[f"{gear.name}_S_m"])
+        rows["F"].append(abs(sig[f"{gear.name}_impact_force_N"]))
+        rows["pen"].append((sig[f"{gear.name}_S_m"] - sig[f"{gear.name}_backlash_forward_m"],
+                            -sig[f"{gear.name}_S_m"] - sig[f"{gear.name}_backlash_reverse_m"]))
+    return on_step, rows
+
+
+def _trace(rows) -> Trace:
+    return Trace(np.array(rows["t"]), np.array(rows["S"]), np.array(rows["F"]),
+                 np.array(rows["pen"]).reshape(-1, 2))
+
+
+def onsets(t, pen) -> np.ndarray:
+    """Contact onset times [s]: upward zero crossings of either flank's penetration, by
+    linear interpolation between samples."""
+    out = []
+    for k in range(pen.shape[1]):
+        d = pen[:, k]
+        i = np.where((d[:-1] <= 0) & (d[1:] > 0))[0]
+        out += list(t[i] - d[i] * (t[i + 1] - t[i]) / (d[i + 1] - d[i]))
+    return np.sort(np.array(out))
+
+
+def ivp_trace(model, t_end, t_eval, method="DOP853", rtol=1e-12) -> tuple[Trace, float]:
+    """The solve_ivp peer's trace on ``t_eval``, and its wall time [s]."""
+    run = integrate_ivp(model, t_end, t_eval, method=method, rtol=rtol)
+    on_step, rows = _observe(model)
+    for t, q, v in zip(run.t, run.q, run.v):
+        on_step(type("S", (), {"t": t, "q": q, "v": v, "a": np.zeros_like(q)}), None)
+    return _trace(rows), run.wall_s
+
+
+@dataclass
+class Problem:
+    name: str
+    build: Callable                 # () -> model
+    t_end: float                    # [s]
+    dts: list                       # the dt ladder [s], each a power-of-two multiple of dt_ref
+    B0: float                       # [m]
+    exact: Optional[Callable] = None    # t -> (S, F, onsets) for the exact reference
+    dt_ref: float = 0.0             # fine reference run's dt [s] (when not exact)
+    note: str = ""
+
+
+def _clearance_exact(model):
+    omega, B0, V0, zeta = mesh_omega(), CLEARANCE_B0, CLEARANCE_V0, CLEARANCE_ZETA
+    m_eff = 1.0 / (R_P ** 2 / J_P + R_G ** 2 / J_G)
+
+    def exact(t_end):
+        pieces, on = exact_clearance(0.0, V0, B0, omega, zeta, 1.01 * t_end)
+        fine = np.linspace(0.0, t_end, 400001)
+        S, V = evaluate(pieces, fine)
+        x = np.abs(S) - B0
+        F = np.where(x > 0, np.maximum(K_MESH * x + 2 * zeta * omega * m_eff * np.sign(S) * V,
+                                       0.0), 0.0)
+        return (lambda t: evaluate(pieces, t)[0]), float(F.max()), np.array(on)
+    return exact
+
+
+def problems(quick: bool = False) -> list[Problem]:
+    from .build import build_rotor
+    from .scene import load_scene
+
+    T = math.pi / mesh_omega()                        # contact duration [s]
+    t_clear = 6 * (T + 2 * CLEARANCE_B0 / CLEARANCE_V0)
+    n_clear = 4 if quick else 7
+    out = [Problem("clearance", clearance_pair, t_clear,
+                   [T / 10 / 2 ** k for k in range(n_clear)], CLEARANCE_B0,
+                   exact=_clearance_exact(None),
+                   note="exact piecewise solution; contact damping ratio 0.1")]
+    gp = load_scene("gear-pair")
+    out.append(Problem("gear-pair", lambda: build_rotor(gp), 0.01 if quick else 0.03,
+                       [4e-5 / 2 ** k for k in range(3 if quick else 5)],
+                       gp.gears[0].backlash_m, dt_ref=4e-5 / 2 ** (6 if quick else 9),
+                       note="fine event-located Newmark, confirmed by solve_ivp"))
+    if not quick:
+        gr = load_scene("grinder-rigid")
+        out.append(Problem("grinder", lambda: build_rotor(gr), 0.02,
+                           [4e-5 / 2 ** k for k in range(5)], gr.gears[0].backlash_m,
+                           dt_ref=4e-5 / 2 ** 7,
+                           note="fine event-located Newmark, confirmed by solve_ivp"))
+    return out
+
+
+@dataclass
+class Row:
+    scene: str
+    scheme: str
+    dt: float
+    wall_s: float
+    err_S_over_B0: float
+    err_peak_force_rel: float
+    err_onset_s: float
+    energy_residual: float
+    iterations_per_step: float
+    factorizations: int
+    steps: int
+    status: str = "ok"
+    extra: dict = field(default_factory=dict)
+
+
+def _run(problem: Problem, scheme: str, dt: float):
+    model = problem.build()
+    stepper = SCHEMES[scheme](model, rtol=1e-10)
+    on_step, rows = _observe(model)
+    stats = integrate(model, stepper, problem.t_end, dt, on_step=on_step)
+    return _trace(rows), stats
+
+
+def _errors(trace: Trace, ref_S, ref_peak, ref_onsets, B0, t_end):
+    err_S = float(np.max(np.abs(trace.S - ref_S(trace.t))) / B0)
+    err_F = abs(float(trace.F.max()) - ref_peak) / ref_peak
+    on = onsets(trace.t, trace.pen)
+    if len(on) and len(ref_onsets):
+        # Each reference onset against the nearest computed one (a missed or spurious
+        # contact shows as an error of the order of the time between contacts).
+        err_on = float(max(np.min(np.abs(on - r)) for r in ref_onsets))
+    else:
+        err_on = float("nan") if len(ref_onsets) else 0.0
+    return err_S, err_F, err_on
+
+
+def reference(problem: Problem, say=print) -> dict:
+    """(S(t) callable, peak force, onsets) and the reference's own confirmation."""
+    if problem.exact is not None:
+        S_of, peak, on = problem.exact(problem.t_end)
+        return {"S": S_of, "peak": peak, "onsets": on, "kind": "exact"}
+    scheme = "newmark-events" if "newmark-events" in SCHEMES else "newmark"
+    say(f"  {problem.name}: reference {scheme} at dt = {problem.dt_ref:.3g} s")
+    trace, stats = _run(problem, scheme, problem.dt_ref)
+
+    def S_of(t):
+        return np.interp(t, trace.t, trace.S)
+    peak = float(trace.F.max())
+    on = onsets(trace.t, trace.pen)
+    # The independent confirmation: solve_ivp on the coarsest ladder grid.
+    grid = trace.t[:: int(round(problem.dts[0] / problem.dt_ref))]
+    ivp, wall = ivp_trace(problem.build(), problem.t_end, grid)
+    conf = float(np.max(np.abs(ivp.S - S_of(ivp.t))) / problem.B0)
+    conf_F = abs(float(ivp.F.max()) - peak) / peak
+    say(f"  {problem.name}: solve_ivp (DOP853, rtol 1e-12, events) agrees with the reference "
+        f"to {conf:.2e} B0 in S and {conf_F:.2e} in the peak force on its grid ({wall:.1f} s)")
+    return {"S": S_of, "peak": peak, "onsets": on, "kind": scheme,
+            "confirmation_err_S_over_B0": conf, "confirmation_err_peak_rel": conf_F,
+            "reference_wall_s": stats.wall_time_s}
+
+
+def study(schemes=None, quick: bool = False, repeats: int = 3, only=None, say=print) -> dict:
+    """Run the ladder (the problems named in ``only``, default all); returns
+    {"rows": [Row], "references": {...}}."""
+    schemes = list(schemes or SCHEMES)
+    rows, refs = [], {}
+    for p in problems(quick):
+        if only and p.name not in only:
+            continue
+        say(f"gears study accuracy: {p.name} ({p.note}), t_end = {p.t_end:.4g} s")
+        ref = reference(p, say)
+        refs[p.name] = {k: v for k, v in ref.items() if k not in ("S", "onsets")}
+        refs[p.name]["onsets"] = len(ref["onsets"])
+        for scheme in schemes:
+            for dt in p.dts:
+                walls = []
+                for k in range(repeats + 1):                  # the first is the warm-up
+                    w0 = time.perf_counter()
+                    try:
+                        trace, stats = _run(p, scheme, dt)
+                        status = "ok"
+                    except Exception as exc:                   # noqa: BLE001 (reported)
+                        status, trace, stats = f"failed: {exc}", None, None
+                        break
+                    walls.append(time.perf_counter() - w0)
+                if trace is None:
+                    rows.append(Row(p.name, scheme, dt, math.nan, math.nan, math.nan, math.nan,
+                                    math.nan, math.nan, 0, 0, status))
+                    continue
+                e_S, e_F, e_on = _errors(trace, ref["S"], ref["peak"], ref["onsets"], p.B0,
+                                         p.t_end)
+                wall = statistics.median(walls[1:]) if len(walls) > 1 else walls[0]
+                rows.append(Row(p.name, scheme, dt, wall, e_S, e_F, e_on, stats.energy_residual,
+                                stats.mean_iterations, stats.factorizations, stats.steps))
+                say(f"  {scheme:18s} dt = {dt:9.3g} s: S {e_S:9.2e} B0, peak {e_F:9.2e}, "
+                    f"onsets {e_on:9.2e} s, energy {stats.energy_residual:8.1e}, "
+                    f"{wall:7.3f} s")
+        # The peer: solve_ivp along its tolerance.
+        for rtol in ((1e-6, 1e-8) if quick else (1e-5, 1e-6, 1e-7, 1e-8, 1e-10)):
+            grid = np.arange(0, int(round(p.t_end / p.dts[-1])) + 1) * p.dts[-1]
+            walls = []
+            for k in range(repeats + 1):
+                trace, wall = ivp_trace(p.build(), p.t_end, grid, rtol=rtol)
+                walls.append(wall)
+            wall = statistics.median(walls[1:]) if len(walls) > 1 else walls[0]
+            e_S, e_F, e_on = _errors(trace, ref["S"], ref["peak"], ref["onsets"], p.B0, p.t_end)
+            rows.append(Row(p.name, "solve_ivp-DOP853", rtol, wall, e_S, e_F, e_on, math.nan,
+                            math.nan, 0, 0, "ok", {"parameter": "rtol"}))
+            say(f"  {'solve_ivp-DOP853':18s} rtol = {rtol:7.0e}: S {e_S:9.2e} B0, peak "
+                f"{e_F:9.2e}, {wall:7.3f} s")
+    return {"rows": rows, "references": refs}
+
+
+# ------------------------------------------------------------------------------ report
+CSV_COLUMNS = ("scene", "scheme", "dt", "wall_s", "err_S_over_B0", "err_peak_force_rel",
+               "err_onset_s", "energy_residual", "iterations_per_step", "factorizations",
+               "steps", "status")
+
+
+def slope(rows, key="err_S_over_B0") -> float:
+    """Least-squares slope of log(error) against log(dt)."""
+    pts = [(r.dt, getattr(r, key)) for r in rows if getattr(r, key) > 0 and r.status == "ok"]
+    if len(pts) < 2:
+        return math.nan
+    x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def error_at_wall(rows, wall: float, key="err_S_over_B0") -> float:
+    """A scheme's error at a given wall time, interpolated log-log along its dt ladder."""
+    pts = sorted((r.wall_s, getattr(r, key)) for r in rows
+                 if r.status == "ok" and getattr(r, key) > 0)
+    if not pts:
+        return math.nan
+    w, e = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.exp(np.interp(math.log(wall), w, e)))
+
+
+def write_report(result: dict, out_dir: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = result["rows"]
+    with open(out / "results.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(CSV_COLUMNS)
+        for r in rows:
+            w.writerow([getattr(r, c) for c in CSV_COLUMNS])
+    scenes = list(dict.fromkeys(r.scene for r in rows))
+    schemes = list(dict.fromkeys(r.scheme for r in rows))
+    lines = ["# Error against run time", "",
+             "Errors: max |S - S_ref| / B0 over the run; |peak impact force - reference| / "
+             "reference; the largest error of a contact onset time [s]; the energy-balance "
+             "residual (largest over the run, relative). Wall time: median of repeated runs "
+             "after a warm-up, Python engine, this machine.", ""]
+    for scene in scenes:
+        ref = result["references"].get(scene, {})
+        lines += [f"## {scene}", "", f"Reference: {ref.get('kind', '?')}"
+                  + (f", confirmed by solve_ivp (DOP853, rtol 1e-12, events) to "
+                     f"{ref['confirmation_err_S_over_B0']:.2e} B0 in S and "
+                     f"{ref['confirmation_err_peak_rel']:.2e} in the peak force"
+                     if "confirmation_err_S_over_B0" in ref else "") + f"; {ref.get('onsets', 0)} "
+                  "contact onsets.", "",
+                  "| scheme | dt or rtol | wall [s] | S err / B0 | peak force err | onset err [s] "
+                  "| energy residual | it/step | factorizations |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            if r.scene == scene:
+                lines.append(f"| {r.scheme} | {r.dt:.3g} | {r.wall_s:.3g} | {r.err_S_over_B0:.2e} "
+                             f"| {r.err_peak_force_rel:.2e} | {r.err_onset_s:.2e} | "
+                             f"{r.energy_residual:.1e} | {r.iterations_per_step:.2f} | "
+                             f"{r.factorizations} |")
+        lines += ["", "Observed order (slope of the S error against dt): " + ", ".join(
+            f"{s} {slope([r for r in rows if r.scene == scene and r.scheme == s]):.2f}"
+            for s in schemes if not s.startswith("solve_ivp")), ""]
+        base = [r for r in rows if r.scene == scene and r.scheme == "newmark" and r.status == "ok"]
+        if base:
+            wall = statistics.median([r.wall_s for r in base])
+            errs = {s: error_at_wall([r for r in rows if r.scene == scene and r.scheme == s], wall)
+                    for s in schemes}
+            best = min((s for s in errs if not math.isnan(errs[s])), key=lambda s: errs[s])
+            lines += [f"At the wall time of plain Newmark's median run ({wall:.3g} s): "
+                      + ", ".join(f"{s} {e:.2e}" for s, e in errs.items())
+                      + f"; the best, {best}, is {errs['newmark'] / errs[best]:.1f} times more "
+                      "accurate than plain Newmark.", ""]
+        lines += ["Recommended settings (the fastest run that reaches each accuracy):", ""]
+        for target, key, what in ((1e-2, "err_S_over_B0", "S within 1 % of B0"),
+                                  (1e-3, "err_S_over_B0", "S within 0.1 % of B0"),
+                                  (1e-2, "err_peak_force_rel", "peak force within 1 %")):
+            ok = [r for r in rows if r.scene == scene and r.status == "ok"
+                  and getattr(r, key) <= target]
+            if ok:
+                r = min(ok, key=lambda r: r.wall_s)
+                lines.append(f"- {what}: {r.scheme} at {'rtol' if r.scheme.startswith('solve') else 'dt'}"
+                             f" = {r.dt:.3g} ({r.wall_s:.3g} s)")
+            else:
+                lines.append(f"- {what}: none of the runs")
+        lines.append("")
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+
+    fig, axes = plt.subplots(1, len(scenes), figsize=(5 * len(scenes), 4.2), squeeze=False)
+    fig2, axes2 = plt.subplots(1, len(scenes), figsize=(5 * len(scenes), 4.2), squeeze=False)
+    for ax, ax2, scene in zip(axes[0], axes2[0], scenes):
+        for s in schemes:
+            rs = [r for r in rows if r.scene == scene and r.scheme == s and r.status == "ok"
+                  and r.err_S_over_B0 > 0]
+            if not rs:
+                continue
+            style = "s--" if s.startswith("solve_ivp") else "o-"
+            ax.loglog([r.wall_s for r in rs], [r.err_S_over_B0 for r in rs], style, label=s)
+            if not s.startswith("solve_ivp"):
+                ax2.loglog([r.dt for r in rs], [r.err_S_over_B0 for r in rs], "o-", label=s)
+        dts = [r.dt for r in rows if r.scene == scene and not r.scheme.startswith("solve")]
+        if dts:
+            d = np.array([min(dts), max(dts)])
+            top = max(r.err_S_over_B0 for r in rows if r.scene == scene and r.err_S_over_B0 > 0)
+            for order, ls in ((1, ":"), (2, "-.")):
+                ax2.loglog(d, top * (d / d[1]) ** order, "k" + ls, lw=0.8, label=f"slope {order}")
+        for a, xl in ((ax, "wall time [s]"), (ax2, "dt [s]")):
+            a.set_title(scene)
+            a.set_xlabel(xl)
+            a.set_ylabel("max |S - S_ref| / B0")
+            a.grid(True, which="both", alpha=0.3)
+            a.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "work_precision.png", dpi=120)
+    fig2.tight_layout()
+    fig2.savefig(out / "convergence.png", dpi=120)
+    plt.close(fig)
+    plt.close(fig2)
+    return [out / "report.md", out / "results.csv", out / "work_precision.png",
+            out / "convergence.png"]

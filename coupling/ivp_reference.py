@@ -1,0 +1,141 @@
+"""An independent integrator for the accuracy study: scipy's ``solve_ivp`` with events.
+
+The rotor model M q'' + C q' + K q = f(t, q, q') is written in first-order form and
+integrated by an adaptive method (Radau, or DOP853) at a tight tolerance. Between two
+switches of the nonlinear elements' discrete states (a gear flank's onset or lift-off, a
+bearing's knee) the force law is smooth: each such segment is integrated with the states
+*held* (``Nonlinear.evaluate_in``), and the switching functions (``Nonlinear.switching``),
+signed so that they are positive in the held regime, are terminal events crossing
+downwards. At an event the new states are those a tiny step past the root gives, and the
+next segment starts there. Nothing here shares code with the Newmark family of steppers
+beyond the model's own force laws, which is what makes it a check on them.
+
+Units: SI throughout (time [s], the model's DOFs).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from rotor.elements import Nonlinear
+
+
+@dataclass
+class IvpRun:
+    t: np.ndarray            # output times [s]
+    q: np.ndarray            # (n_t, n) displacements at t
+    v: np.ndarray            # (n_t, n) velocities at t
+    segments: int            # smooth pieces (events + 1)
+    rhs_evaluations: int
+    wall_s: float
+
+
+def _held_force(model, states, t, q, v):
+    f_c, f_n = np.zeros(model.n), np.zeros(model.n)
+    for e, s in zip(model.nonlinear, states):
+        e.evaluate_in(s, t, q, v, f_c, f_n)
+    return f_c + f_n
+
+
+def _switching(switchers, q, v):
+    parts = [e.switching(q, v) for e in switchers]
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def integrate_ivp(model, t_end: float, t_eval, q0=None, v0=None, method: str = "Radau",
+                  rtol: float = 1e-10, atol: float | None = None,
+                  max_segments: int = 1_000_000) -> IvpRun:
+    """Integrate ``model`` from rest (or q0, v0) at t = 0 to ``t_end`` [s], output at the
+    sorted times ``t_eval``. ``atol`` defaults to rtol times a scale per DOF (1e-6 m for
+    displacements, the initial speeds for velocities)."""
+    M = np.asarray(model.M, float)
+    if np.any(~np.any(M != 0.0, axis=1)):
+        raise ValueError("solve_ivp reference: the model has massless DOFs (static "
+                         "corrections); it needs M invertible")
+    n = model.n
+    Minv = np.linalg.inv(M)
+    MK, MC = Minv @ model.K, Minv @ model.C
+    if q0 is None or v0 is None:
+        q0, v0 = model.initial_state()
+    y = np.concatenate([q0, v0]).astype(float)
+    t_eval = np.asarray(t_eval, float)
+    if atol is None:
+        scale = np.concatenate([np.full(n, 1e-6), np.maximum(np.abs(v0), 1e-3)])
+        atol = rtol * scale
+    switchers = [e for e in model.nonlinear if type(e).switching is not Nonlinear.switching]
+    counter = [0]
+
+    def rhs(t, y, states):
+        counter[0] += 1
+        q, v = y[:n], y[n:]
+        return np.concatenate([v, Minv @ _held_force(model, states, t, q, v) - MC @ v - MK @ q])
+
+    def jacobian(states, t, y):
+        # The held regime's rank-one tangent terms (exact for the contact springs and the
+        # bearing branches); the slowly varying terms are left to Radau's Newton.
+        q, v = y[:n], y[n:]
+        _held_force(model, states, t, q, v)
+        Kt, Ct = model.K.copy(), model.C.copy()
+        for e in model.nonlinear:
+            for u, w, k, c in e.tangent():
+                Kt += k * np.outer(u, w)
+                Ct += c * np.outer(u, w)
+        J = np.zeros((2 * n, 2 * n))
+        J[:n, n:] = np.eye(n)
+        J[n:, :n] = -Minv @ Kt
+        J[n:, n:] = -Minv @ Ct
+        return J
+
+    def states_after(t, y, direction):
+        """The discrete states just past (t, y), a tiny step along the motion."""
+        q, v = y[:n], y[n:]
+        states = model.forces(t, q, v)[2]
+        f = rhs(t, y, states)
+        h = 1e-9 * max(t_end, 1e-12)
+        yn = y + h * direction * f
+        return model.forces(t + h, yn[:n], yn[n:])[2]
+
+    wall0 = time.perf_counter()
+    t, out_t, out_y, segments = 0.0, [], [], 0
+    states = states_after(0.0, y, 1.0)
+    while t < t_end * (1 - 1e-15) and segments < max_segments:
+        segments += 1
+        q, v = y[:n], y[n:]
+        g = _switching(switchers, q, v)
+        # Held-regime signs: +1 where the function is positive in this regime.
+        probe = y + 1e-9 * max(t_end, 1e-12) * rhs(t, y, states)
+        signs = np.where(_switching(switchers, probe[:n], probe[n:]) > 0, 1.0, -1.0) \
+            if len(g) else g
+
+        def make_event(i):
+            def event(tt, yy, states=states):
+                return signs[i] * _switching(switchers, yy[:n], yy[n:])[i]
+            event.terminal, event.direction = True, -1.0
+            return event
+        events = [make_event(i) for i in range(len(g))]
+        inside = t_eval[(t_eval > t) & (t_eval <= t_end)]
+        sol = solve_ivp(rhs, (t, t_end), y, method=method, t_eval=inside, events=events or None,
+                        rtol=rtol, atol=atol, args=(states,),
+                        **({"jac": lambda tt, yy, st: jacobian(st, tt, yy)}
+                           if method in ("Radau", "BDF", "LSODA") else {}))
+        if sol.status < 0:
+            raise RuntimeError(f"solve_ivp ({method}) failed at t = {t:.9g} s: {sol.message}")
+        if sol.t.size:
+            out_t.append(sol.t)
+            out_y.append(sol.y.T)
+        if sol.status == 1:              # an event: switch the regime and go on
+            hit = next(k for k, te in enumerate(sol.t_events) if te.size)
+            t_new, y = float(sol.t_events[hit][0]), sol.y_events[hit][0]
+            t = max(t_new, t + 1e-15 * max(t_end, 1.0))
+            states = states_after(t, y, 1.0)
+        else:
+            t = t_end
+    if t_eval.size and t_eval[0] == 0.0:
+        out_t.insert(0, np.array([0.0]))
+        out_y.insert(0, np.concatenate([q0, v0])[None, :])
+    T = np.concatenate(out_t) if out_t else np.zeros(0)
+    Y = np.concatenate(out_y) if out_y else np.zeros((0, 2 * n))
+    return IvpRun(T, Y[:, :n], Y[:, n:], segments, counter[0], time.perf_counter() - wall0)
