@@ -1,0 +1,87 @@
+"""The accuracy study's parts: the independent solve_ivp reference, the error measures, and
+a small version of `gears study accuracy` end to end."""
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from coupling.accuracy_study import (CLEARANCE_B0, CLEARANCE_V0, Row, clearance_pair,
+                                     error_at_wall, mesh_omega, onsets, slope, study,
+                                     write_report)
+from coupling.clearance_exact import evaluate, exact_clearance
+from coupling.ivp_reference import integrate_ivp
+from rotor.gear import GearImpact
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.1])
+@pytest.mark.parametrize("method", ["DOP853", "Radau"])
+def test_solve_ivp_reference_matches_the_exact_clearance_solution(method, zeta):
+    """Reference: the exact piecewise solution (coupling.clearance_exact). solve_ivp with
+    the regimes held between events and the switches as terminal events, rtol 1e-10:
+    S within 1e-7 of B0 over six contacts (observed 2e-10 .. 3e-9), and every contact onset
+    found (the same number of segments as switches + 1)."""
+    model = clearance_pair(zeta=zeta)
+    T = math.pi / mesh_omega()
+    t_end = 6 * (T + 2 * CLEARANCE_B0 / CLEARANCE_V0)
+    t = np.linspace(0.0, t_end, 1501)
+    run = integrate_ivp(model, t_end, t, method=method, rtol=1e-10)
+    gear = next(e for e in model.nonlinear if isinstance(e, GearImpact))
+    pieces, on = exact_clearance(0.0, CLEARANCE_V0, CLEARANCE_B0, mesh_omega(), zeta,
+                                 1.01 * t_end)
+    S_exact, _ = evaluate(pieces, run.t)
+    err = np.max(np.abs(run.q @ gear.w_S - S_exact)) / CLEARANCE_B0
+    print(f"{method}, zeta {zeta}: {err:.3g} B0, {run.segments} segments, {len(on)} onsets")
+    assert np.array_equal(run.t, t)
+    assert err < 1e-7
+    assert run.segments == 2 * len(on) + 1 - (1 if pieces[-1][2] != "free" else 0)
+
+
+def test_solve_ivp_reference_refuses_massless_dofs():
+    model = clearance_pair()
+    model.M[0, 0] = 0.0
+    with pytest.raises(ValueError, match="massless"):
+        integrate_ivp(model, 1e-3, [0.0, 1e-3])
+
+
+def test_onsets_interpolate_the_penetration_crossing():
+    """A penetration d(t) = t - 0.3 sampled at 0.1 s: the onset is at 0.3 exactly
+    (linear interpolation), for either flank."""
+    t = np.arange(0.0, 1.0, 0.1)
+    pen = np.column_stack([t - 0.3, -np.ones_like(t)])
+    assert onsets(t, pen) == pytest.approx([0.3], abs=1e-15)
+    assert onsets(t, pen[:, ::-1]) == pytest.approx([0.3], abs=1e-15)
+
+
+def test_slope_and_error_at_equal_wall_time():
+    """Closed forms: errors c dt^2 give slope 2; a scheme 30x more accurate at the same
+    wall times reads 30x smaller at any wall time in its range."""
+    rows = [Row("x", "a", dt, 1e-3 / dt, 5 * dt ** 2, 0, 0, 0, 1, 1, 1) for dt in (1e-3, 5e-4, 2.5e-4)]
+    assert slope(rows) == pytest.approx(2.0, abs=1e-12)
+    better = [Row("x", "b", r.dt, r.wall_s, r.err_S_over_B0 / 30, 0, 0, 0, 1, 1, 1) for r in rows]
+    assert error_at_wall(rows, 2.0) / error_at_wall(better, 2.0) == pytest.approx(30.0)
+
+
+def test_quick_accuracy_study_writes_its_report(tmp_path):
+    """A small version of `gears study accuracy`: the clearance oscillator and the gear
+    pair, Newmark and Bathe, 3-4 dt each and the solve_ivp peer. The report, the plots and
+    the CSV (with the columns the issue names) are written; on the clearance oscillator the
+    errors fall as dt falls (slope > 0.8 for each scheme; exact reference), and on the gear
+    pair the fine reference is confirmed by solve_ivp to 1e-4 of B0."""
+    result = study(schemes=["newmark", "bathe"], quick=True, repeats=0, say=lambda m: None)
+    files = write_report(result, tmp_path)
+    assert all(f.exists() and f.stat().st_size > 0 for f in files)
+    with open(tmp_path / "results.csv") as f:
+        table = list(csv.DictReader(f))
+    for column in ("scene", "scheme", "dt", "wall_s", "err_S_over_B0", "err_peak_force_rel",
+                   "energy_residual"):
+        assert column in table[0]
+    assert {r["scheme"] for r in table} == {"newmark", "bathe", "solve_ivp-DOP853"}
+    rows = result["rows"]
+    for scheme in ("newmark", "bathe"):
+        assert slope([r for r in rows if r.scene == "clearance" and r.scheme == scheme]) > 0.8
+    assert result["references"]["gear-pair"]["confirmation_err_S_over_B0"] < 1e-4
+    report = (tmp_path / "report.md").read_text()
+    assert "Recommended settings" in report and "Observed order" in report
