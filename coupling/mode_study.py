@@ -107,9 +107,10 @@ def markdown_table(study: dict) -> str:
                      f"{'on' if c['residual_flexibility'] else 'off'} | " + " | ".join(cells) + " |")
     s = study["settings"]
     lines.append("")
-    lines.append(f"Peaks over the last {s['window_s']} s of a {s['t_end_s']} s start-up of "
-                 f"'{s['scene']}'; in brackets, the deviation from {study['reference']['n_modes']} "
-                 "modes with the residual flexibility.")
+    span = (f"the first {s['t_end_s']} s" if s["window_s"] >= s["t_end_s"] else
+            f"the last {s['window_s']} s of a {s['t_end_s']} s")
+    lines.append(f"Peaks over {span} start-up of '{s['scene']}'; in brackets, the deviation "
+                 f"from {study['reference']['n_modes']} modes with the residual flexibility.")
     return "\n".join(lines) + "\n"
 
 
