@@ -45,6 +45,32 @@ class Nonlinear:
     def signals(self, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict:
         return {}
 
+    def switching(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The element's switching functions at (q, v), a fixed-length array.
+
+        Their signs define the discrete state ``evaluate`` returns: the state is a
+        function of ``switching(q, v) > 0`` alone, so a sign change of one of them is
+        exactly a change of state, and no state change happens without one. Each is
+        continuous in (q, v) across its zero, so that a root finder can locate the switch
+        (rotor.integrators.events). Default: none (an element without discrete states).
+        """
+        return _NO_SWITCHING
+
+    def evaluate_in(self, state, t: float, q: np.ndarray, v: np.ndarray, f_c: np.ndarray,
+                    f_n: np.ndarray):
+        """``evaluate`` with the discrete state held at ``state``: the force law of that
+        regime continued smoothly beyond its switching surface (a contact that may pull, a
+        bearing branch extended past its knee). Returns ``state``, and leaves ``tangent``
+        describing it. Used to step up to a switch inside a step; equal to ``evaluate``
+        wherever ``state`` is the state ``evaluate`` would return. Default: ``evaluate``
+        (an element without discrete states).
+        """
+        return self.evaluate(t, q, v, f_c, f_n)
+
+
+_NO_SWITCHING = np.zeros(0)
+_NO_SWITCHING.flags.writeable = False
+
 
 # ----------------------------------------------------------------------------- disks
 @dataclass(frozen=True)
@@ -215,6 +241,19 @@ class _BilinearAxial(_BearingSignals):
 
     def tangent(self):
         return ((self.wa, self.wa, self.dk, 0.0),) if self._outside else ()
+
+    def switching(self, q, v):
+        """|e| - a: beyond the knee when positive (the test ``evaluate`` makes)."""
+        return np.array([abs(self.wa @ q) - self.knee])
+
+    def evaluate_in(self, state, t, q, v, f_c, f_n):
+        """The branch ``state`` held: beyond the knee, the outer line continued inside it
+        (on the side of e's sign, which does not change near the knee |e| = a > 0)."""
+        self._outside = bool(state)
+        if self._outside:
+            e = self.wa @ q
+            f_c -= self.dk * (e - math.copysign(self.knee, e)) * self.wa
+        return self._outside
 
     def potential(self, q):
         over = abs(self.wa @ q) - self.knee

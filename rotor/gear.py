@@ -273,6 +273,51 @@ class GearImpact(Nonlinear):
         return [(self.force_rows[i], self.pen_rows[i], self.k, self.c)
                 for i in (0, 1) if self._active[i]]
 
+    def switching(self, q, v):
+        """Per flank (forward, reverse): min(k' d, k d + C_g d') [N], k' = max(k, 1 N/m).
+
+        A flank carries load (``evaluate``'s state) when d > 0 and the unclamped force
+        k d + C_g d' > 0, that is exactly when this minimum is positive. It is d (scaled)
+        while the flank approaches, and the no-pull force k d + C_g d' while a damped
+        contact separates, so the two switches (onset at d = 0, lift-off where the force
+        reaches zero) are zeros of one continuous function. A separate d would change sign
+        without a change of state when a clamped flank opens, hence the minimum. (k' >= 1
+        keeps k' d > 0 exactly when d > 0 in floating point; k d + C_g d' is computed
+        with the same arithmetic as in ``evaluate``.)
+        """
+        E, sp, sg = self._errors(q)
+        scale = max(self.k, 1.0)
+        out = np.empty(2)
+        for i, (sign, w_pen) in enumerate(zip((1.0, -1.0), self.pen_rows)):
+            d = w_pen @ q + sign * E - self.B0
+            rate = w_pen @ v if sp == 0.0 and sg == 0.0 else \
+                (w_pen + sign * (sp * self.w_theta_p + sg * self.w_theta_g)) @ v
+            out[i] = min(scale * d, self.k * d + self.c * rate)
+        return out
+
+    def evaluate_in(self, state, t, q, v, f_c, f_n):
+        """The contact regime ``state`` = (forward, reverse) held: a loaded flank keeps
+        f = k d + C_g d' without the clamp or the d > 0 test (it may pull), an open flank
+        carries nothing. The same split into f_c and f_n as ``evaluate`` (an open flank
+        with d > 0, clamped, still books k d in f_c and -k d in f_n), so that where
+        ``state`` is the state ``evaluate`` returns, both give the same arrays."""
+        E, sp, sg = self._errors(q)
+        for i, (sign, w_pen, w_force) in enumerate(zip((1.0, -1.0), self.pen_rows,
+                                                       self.force_rows)):
+            d = w_pen @ q + sign * E - self.B0
+            if not state[i] and d <= 0.0:
+                continue
+            grad = w_pen if sp == 0.0 and sg == 0.0 else \
+                w_pen + sign * (sp * self.w_theta_p + sg * self.w_theta_g)
+            spring = self.k * d
+            f_c -= spring * grad
+            if state[i]:
+                f_n -= (spring + self.c * (grad @ v)) * w_force - spring * grad
+            else:
+                f_n += spring * grad
+        self._active = (bool(state[0]), bool(state[1]))
+        return self._active
+
     def potential(self, q):
         zero = np.zeros_like(q)
         return sum(0.5 * self.k * fl[0] ** 2 for fl in self._flanks(q, zero) if fl is not None)
