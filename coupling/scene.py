@@ -348,9 +348,11 @@ class SolverSpec:
     dt_s: float = key("time step", unit="s", gt=0.0, plausible=(1e-9, 1e-2))
     t_end_s: float = key("end time", unit="s", gt=0.0)
     scheme: str = key("time-stepping scheme: 'newmark' (the paper's average acceleration), "
-                      "'generalized-alpha' (Chung-Hulbert, numerical damping set by rho_inf) "
-                      "or 'bathe' (composite trapezoidal / 3-point backward Euler)",
-                      default="newmark", choices=("newmark", "generalized-alpha", "bathe"))
+                      "'newmark-events' (the same, with each contact or knee switch located "
+                      "inside the step), 'generalized-alpha' (Chung-Hulbert, numerical "
+                      "damping set by rho_inf) or 'bathe' (composite trapezoidal / 3-point "
+                      "backward Euler)", default="newmark",
+                      choices=("newmark", "newmark-events", "generalized-alpha", "bathe"))
     rho_inf: float = key("generalized-alpha: spectral radius at infinite frequency (1: no "
                          "numerical damping, as Newmark; 0: the most)", default=0.9, ge=0.0,
                          le=1.0)

@@ -161,12 +161,12 @@ def test_undamped_clearance_oscillator_with_events_is_second_order_and_keeps_ene
 
 def test_damped_clearance_energy_balance_booked_piece_by_piece():
     """Reference: the discrete energy balance of average acceleration (exact for a linear
-    regime). base.EnergyAudit books the work of f_n - C v by one trapezoid over the whole
-    step, which is off by O(jump x dt) across a damped onset inside the step: with events
-    its residual is *worse* than plain Newmark's (measured 2.4e-3 against 1.3e-4 at T/80)
-    and no better than first order. The stepper's ``step_work`` books the same work piece
-    by piece; with it E - E0 - W is at least 10x below the whole-step audit and no larger
-    than plain Newmark's own residual (measured 6.9e-5, 2.7e-5 at T/80, T/160). What is
+    regime). One trapezoid over the whole step is off by O(jump x dt) across a damped
+    onset inside the step (with events it was *worse* than plain Newmark's, 2.4e-3 against
+    1.3e-4 at T/80, before base.EnergyAudit took the stepper's own booking). The stepper's
+    ``step_work`` books the work piece by piece; base.integrate's audit now uses it, so
+    the run's energy residual equals E - E0 - W booked here (to 1e-9 relative) and is no
+    larger than plain Newmark's own residual (measured 6.9e-5, 2.7e-5 at T/80, T/160). What is
     left is bookkeeping, not dynamics: a clamped flank that opens with d > 0 keeps
     k d^2 / 2 in the potential and books k d in f_c and -k d in f_n until d = 0, a kink
     that is no switch (the net force is zero on both sides)."""
@@ -189,7 +189,7 @@ def test_damped_clearance_energy_balance_booked_piece_by_piece():
               f"dissipated {-W[-1] / E[0]:.2f} of E0")
         assert stepper.stats["events"] >= 8
         assert -W[-1] > 0.2 * E[0]           # the damping work is booked
-        assert pieces * 10 < stats.energy_residual
+        assert stats.energy_residual == pytest.approx(pieces, rel=1e-9)
         assert pieces <= plain.energy_residual
         results.append(pieces)
     assert results[0] / results[1] > 2.0     # and it converges
@@ -293,8 +293,11 @@ def test_steps_longer_than_a_contact_end_and_stay_bounded(max_events):
     and several switches. Reference: the exact piecewise solution, only for the sense of
     it: the run must end, stay finite with |S| below the exact extreme (B0 + V0/omega,
     +5%), never locate more than max_events switches in a step, and - undamped, every
-    piece being average acceleration on one linear regime - keep the energy to round-off
-    (< 1e-11) while all switches are located. With max_events = 1 the rest of a step is
+    piece being average acceleration on one linear regime - keep the energy to the level
+    of the switch location (< 1e-10 while all switches are located: the run's audit books
+    the work piece by piece, and a held regime evaluated within the root tolerance past
+    its surface books k d of that size in f_n; measured 1.0e-11, and 7.5e-15 when the
+    audit took one trapezoid per step, where that term cancels). With max_events = 1 the rest of a step is
     plain Newmark (counted in event_limit_reached) and only boundedness is asked."""
     dt = 2 * T_CONTACT
     err, stats, stepper, onsets, S_max = clearance_run(EventNewmarkStepper, dt, 0.0,
@@ -310,7 +313,7 @@ def test_steps_longer_than_a_contact_end_and_stay_bounded(max_events):
     if max_events == 16:
         assert stepper.stats["event_max_per_step"] >= 2
         assert stepper.stats["event_limit_reached"] == 0
-        assert stats.energy_residual < 1e-11
+        assert stats.energy_residual < 1e-10
     else:
         assert stepper.stats["event_limit_reached"] > 0
 

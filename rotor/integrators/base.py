@@ -48,6 +48,7 @@ class StepInfo:
     iterations: int = 0
     halvings: int = 0
     factorizations: int = 0
+    work: Optional[float] = None   # work of f_n - C v booked by the stepper itself [J]
 
 
 @dataclass
@@ -92,11 +93,17 @@ class EnergyAudit:
     def _energy(self, s: State) -> float:
         return 0.5 * s.v @ (self.model.M @ s.v) + self.model.potential(s.q)
 
-    def update(self, s0: State, s1: State):
+    def update(self, s0: State, s1: State, work: Optional[float] = None):
+        """Book the step s0 -> s1. ``work`` [J], when the stepper booked it piece by piece
+        (a switch located inside the step), replaces the trapezoid over the whole step,
+        which across a force jump inside the step is off by O(jump x dt)."""
         C = self.model.C
-        g0 = s0.f_n - C @ s0.v
-        g1 = s1.f_n - C @ s1.v
-        dW = 0.5 * (g0 + g1) @ (s1.q - s0.q)
+        if work is None:
+            g0 = s0.f_n - C @ s0.v
+            g1 = s1.f_n - C @ s1.v
+            dW = 0.5 * (g0 + g1) @ (s1.q - s0.q)
+        else:
+            dW = work
         self.W += dW
         self.W_in += max(dW, 0.0)
         E = self._energy(s1)
@@ -155,7 +162,7 @@ def integrate(model, stepper, t_end: float, dt: float, q0=None, v0=None, t0: flo
             s_new.t = t1      # no drift of the time grid
             if not (np.all(np.isfinite(s_new.q)) and np.all(np.isfinite(s_new.v))):
                 raise IntegrationError(f"non-finite state at t = {t1:.6g} s", t1)
-            audit.update(s, s_new)
+            audit.update(s, s_new, info.work)
             s = s_new
             stats.steps += 1
             stats.iterations += info.iterations
@@ -191,6 +198,8 @@ def _advance(stepper, s: State, dt: float, halvings_left: int, depth: int,
     try:
         s1, iterations = stepper.step(s, dt)
         info.iterations += iterations
+        if hasattr(stepper, "step_work"):
+            info.work = (info.work or 0.0) + stepper.step_work
         return s1
     except StepFailure as why:
         if halvings_left == 0:
