@@ -306,6 +306,19 @@ def error_at_wall(rows, wall: float, key="err_S_over_B0") -> float:
     return float(np.exp(np.interp(math.log(wall), w, e)))
 
 
+def read_rows(path: Path) -> list[Row]:
+    """The rows of a results.csv written by :func:`write_report`."""
+    with open(path) as f:
+        out = []
+        for d in csv.DictReader(f):
+            num = {k: float(d[k]) for k in CSV_COLUMNS if k not in ("scene", "scheme", "status")}
+            out.append(Row(d["scene"], d["scheme"], num["dt"], num["wall_s"],
+                           num["err_S_over_B0"], num["err_peak_force_rel"], num["err_onset_s"],
+                           num["energy_residual"], num["iterations_per_step"],
+                           int(num["factorizations"]), int(num["steps"]), d["status"]))
+    return out
+
+
 def write_report(result: dict, out_dir: Path) -> list[Path]:
     import matplotlib
 
@@ -320,6 +333,9 @@ def write_report(result: dict, out_dir: Path) -> list[Path]:
         w.writerow(CSV_COLUMNS)
         for r in rows:
             w.writerow([getattr(r, c) for c in CSV_COLUMNS])
+    import json
+
+    (out / "references.json").write_text(json.dumps(result["references"], indent=2) + "\n")
     scenes = list(dict.fromkeys(r.scene for r in rows))
     schemes = list(dict.fromkeys(r.scheme for r in rows))
     lines = ["# Error against run time", "",
@@ -346,16 +362,29 @@ def write_report(result: dict, out_dir: Path) -> list[Path]:
         lines += ["", "Observed order (slope of the S error against dt): " + ", ".join(
             f"{s} {slope([r for r in rows if r.scene == scene and r.scheme == s]):.2f}"
             for s in schemes if not s.startswith("solve_ivp")), ""]
-        base = [r for r in rows if r.scene == scene and r.scheme == "newmark" and r.status == "ok"]
+        base = sorted((r for r in rows if r.scene == scene and r.scheme == "newmark"
+                       and r.status == "ok"), key=lambda r: r.wall_s)
         if base:
-            wall = statistics.median([r.wall_s for r in base])
-            errs = {s: error_at_wall([r for r in rows if r.scene == scene and r.scheme == s], wall)
-                    for s in schemes}
-            best = min((s for s in errs if not math.isnan(errs[s])), key=lambda s: errs[s])
-            lines += [f"At the wall time of plain Newmark's median run ({wall:.3g} s): "
-                      + ", ".join(f"{s} {e:.2e}" for s, e in errs.items())
-                      + f"; the best, {best}, is {errs['newmark'] / errs[best]:.1f} times more "
-                      "accurate than plain Newmark.", ""]
+            lines += ["At equal wall time: each scheme's S error interpolated (log-log along its "
+                      "dt ladder) at the wall times of plain Newmark's runs, as a ratio "
+                      "Newmark / scheme (> 1: more accurate than Newmark for the same time; "
+                      "blank outside the scheme's range of wall times):", "",
+                      "| Newmark dt | wall [s] | Newmark S err | " + " | ".join(
+                          s for s in schemes if s != "newmark") + " |",
+                      "|---|---|---|" + "---|" * (len(schemes) - 1)]
+            for r in base:
+                cells = []
+                for s in schemes:
+                    if s == "newmark":
+                        continue
+                    rs = [x for x in rows if x.scene == scene and x.scheme == s and x.status == "ok"]
+                    walls = [x.wall_s for x in rs]
+                    inside = rs and min(walls) <= r.wall_s <= max(walls)
+                    e = error_at_wall(rs, r.wall_s) if inside else math.nan
+                    cells.append(f"{r.err_S_over_B0 / e:.1f}" if e == e and e > 0 else "")
+                lines.append(f"| {r.dt:.3g} | {r.wall_s:.3g} | {r.err_S_over_B0:.2e} | "
+                             + " | ".join(cells) + " |")
+            lines.append("")
         lines += ["Recommended settings (the fastest run that reaches each accuracy):", ""]
         for target, key, what in ((1e-2, "err_S_over_B0", "S within 1 % of B0"),
                                   (1e-3, "err_S_over_B0", "S within 0.1 % of B0"),
