@@ -224,36 +224,46 @@ class _BearingSignals(Nonlinear):
 
 
 class _BilinearAxial(_BearingSignals):
-    """The part of the axial law beyond the knee: (k2 - k1) (|e| - a) sign(e)."""
+    """The part of the axial law beyond the knee: (k2 - k1) (|e| - a) sign(e).
+
+    Its discrete state is the branch: +1 beyond the knee on the positive side (e > a),
+    -1 on the negative side (e < -a), 0 inside. The two outer branches are distinct states
+    (the same tangent, a different force law), so that a step that jumps across the whole
+    band |e| <= a still changes state and the switch is located, never held across it."""
 
     def __init__(self, bearing: Bearing, layout: Layout):
         super().__init__(bearing, layout)
         self.dk, self.knee = bearing.k_axial_2 - bearing.k1, bearing.a
-        self._outside = False
+        self._branch = 0
+
+    @staticmethod
+    def _branch_of(e: float, knee: float) -> int:
+        return 1 if e - knee > 0.0 else (-1 if -e - knee > 0.0 else 0)
 
     def evaluate(self, t, q, v, f_c, f_n):
         e = self.wa @ q
-        over = abs(e) - self.knee
-        self._outside = over > 0.0
-        if self._outside:
-            f_c -= math.copysign(self.dk * over, e) * self.wa
-        return self._outside
+        self._branch = self._branch_of(e, self.knee)
+        if self._branch:
+            f_c -= math.copysign(self.dk * (abs(e) - self.knee), e) * self.wa
+        return self._branch
 
     def tangent(self):
-        return ((self.wa, self.wa, self.dk, 0.0),) if self._outside else ()
+        return ((self.wa, self.wa, self.dk, 0.0),) if self._branch else ()
 
     def switching(self, q, v):
-        """|e| - a: beyond the knee when positive (the test ``evaluate`` makes)."""
-        return np.array([abs(self.wa @ q) - self.knee])
+        """e - a and -e - a: the branch is +1, -1 or 0 as the first, the second or neither
+        is positive (the tests ``evaluate`` makes)."""
+        e = self.wa @ q
+        return np.array([e - self.knee, -e - self.knee])
 
     def evaluate_in(self, state, t, q, v, f_c, f_n):
-        """The branch ``state`` held: beyond the knee, the outer line continued inside it
-        (on the side of e's sign, which does not change near the knee |e| = a > 0)."""
-        self._outside = bool(state)
-        if self._outside:
+        """The branch ``state`` held: an outer line continued past its knee (towards and
+        across the band), the inner branch carrying nothing beyond k1."""
+        self._branch = int(state)
+        if self._branch:
             e = self.wa @ q
-            f_c -= self.dk * (e - math.copysign(self.knee, e)) * self.wa
-        return self._outside
+            f_c -= self.dk * (e - self._branch * self.knee) * self.wa
+        return self._branch
 
     def potential(self, q):
         over = abs(self.wa @ q) - self.knee

@@ -18,14 +18,11 @@ import pytest
 from coupling import stability_study as st
 from rotor.elements import Nonlinear
 
-QUICK_NEWMARK_FINDINGS = {
-    # Engine findings, reported rather than hidden (see the study's report): average-
-    # acceleration Newmark makes up energy on these two stiff switching cases at the
-    # scene's dt = 10 us (the mechanical energy exceeds twice everything put in; Bathe's
-    # scheme stays within its budget on the same models). Remove a line once the engine
-    # stops them or says so; the test then holds the study to "no defect" for it.
-    ("grinder-contact-k-x1e4", "-"): "unstable",
-    ("bearing-k2-1e10", "-"): "unstable",
+QUICK_NEWMARK_FINDINGS: dict = {
+    # Engine findings go here, reported rather than hidden, until the engine stops them or
+    # says so. The first study found two (Newmark making up energy on stiff switching:
+    # grinder-contact-k-x1e4, bearing-k2-1e10); rotor.integrators.base now stops such a
+    # run as numerically unstable, so they are failed-clearly (checked below).
 }
 
 
@@ -79,6 +76,10 @@ def test_quick_study_newmark_has_no_defect_beyond_the_reported_findings(quick):
     for key, outcome in defects.items():
         print(key, outcome, row_of(quick["rows"], *key)["message"])
     assert defects == QUICK_NEWMARK_FINDINGS
+    for case in ("grinder-contact-k-x1e4", "bearing-k2-1e10"):
+        row = row_of(quick["rows"], case)
+        assert row["outcome"] == "failed-clearly", (case, row["outcome"])
+        assert "numerically unstable at t = " in row["message"], row["message"]
 
 
 def test_diverging_fixed_point_exchange_is_reported_as_failed_clearly(quick):
@@ -186,8 +187,8 @@ def _raises(quick):
 
 
 def test_engineered_failures_are_classified(tmp_path):
-    """A NaN that nothing stops (the energy turns NaN, the states stay finite) is a defect
-    ('nan'), not ok; a NaN force is caught by Newmark's residual check and halvings and
+    """A NaN energy with finite states is stopped by the engine's audit ("non-finite
+    energy at t = ..."), failed-clearly; a NaN force is caught by Newmark's residual check and halvings and
     ends as failed-clearly, saying when; an unexpected exception is 'exception' with its
     type; a run slower than the guard is ended and reported as 'timeout'."""
     cases = [_with_element("nan-energy", lambda row: _LateNaN(row, force=False)),
@@ -202,7 +203,8 @@ def test_engineered_failures_are_classified(tmp_path):
     with open(tmp_path / "stability.csv", newline="") as f:
         rows = {r["case"]: r for r in csv.DictReader(f)}
     print("\n".join(lines))
-    assert rows["nan-energy"]["outcome"] == "nan"
+    assert rows["nan-energy"]["outcome"] == "failed-clearly"
+    assert "non-finite energy at t = " in rows["nan-energy"]["message"]
     assert rows["nan-force"]["outcome"] == "failed-clearly"
     assert "non-finite" in rows["nan-force"]["message"] and "t = " in rows["nan-force"]["message"]
     assert rows["builder-bug"]["outcome"] == "exception"
@@ -210,22 +212,19 @@ def test_engineered_failures_are_classified(tmp_path):
     assert rows["sleepy"]["outcome"] == "timeout"
     assert wall < 20.0
     md = (tmp_path / "stability.md").read_text()
-    assert "3 defects" in md and "1 failed clearly" in md
+    assert "2 defects" in md and "2 failed clearly" in md
 
 
-def test_energy_audit_nan_alone_would_pass_as_a_finite_residual():
-    """Why the study watches the energy itself: the engine's audit keeps its largest
-    |residual| with max(), which drops a NaN (max(x, nan) is x), so a run whose energy
-    turns NaN mid-run still reports a finite energy_residual. The study's Watch sees it."""
-    from rotor.integrators import NewmarkStepper, integrate
+def test_a_nan_energy_stops_the_run_clearly():
+    """Regression for a study finding: the audit kept its largest |residual| with max(),
+    which drops a NaN (max(x, nan) is x), so a run whose energy turned NaN mid-run reported
+    a finite energy_residual and status ok. The engine now stops it, saying when."""
+    from rotor.integrators import IntegrationError, NewmarkStepper, integrate
 
     case = _with_element("nan-energy", lambda row: _LateNaN(row, force=False))
     s = case.build(True)
-    watch = st.Watch(s.model)
-    stats = integrate(s.model, NewmarkStepper(s.model), s.t_end, s.dt, s.q0, s.v0,
-                      on_step=watch)
-    assert stats.status == "ok" and np.isfinite(stats.energy_residual)
-    assert not watch.finite
+    with pytest.raises(IntegrationError, match="non-finite energy at t = "):
+        integrate(s.model, NewmarkStepper(s.model), s.t_end, s.dt, s.q0, s.v0)
 
 
 def test_says_when_needs_a_time():

@@ -19,6 +19,12 @@ from typing import Callable, Optional
 import numpy as np
 
 
+#: A run whose mechanical energy exceeds this multiple of its budget (initial energy plus
+#: the positive work put in) is stopped as numerically unstable: no physical motion can
+#: exceed 1, and a margin of 2 leaves room for the audit's own O(dt^2) error.
+ENERGY_GAIN_LIMIT = 2.0
+
+
 class StepFailure(Exception):
     """A step's iteration failed (no convergence, or a non-finite state)."""
 
@@ -84,6 +90,7 @@ class EnergyAudit:
     def __init__(self, model, s0: State):
         self.model = model
         self.E0 = self._energy(s0)
+        self.E = self.E0
         self.W = 0.0
         self.W_in = 0.0            # positive work, for scaling
         self.E_max = abs(self.E0)
@@ -107,9 +114,16 @@ class EnergyAudit:
         self.W += dW
         self.W_in += max(dW, 0.0)
         E = self._energy(s1)
+        self.E = E
         self.E_max = max(self.E_max, abs(E))
         self.residual = E - self.E0 - self.W
         self.residual_max = max(self.residual_max, abs(self.residual))
+
+    def gain(self) -> float:
+        """Mechanical energy over its budget, E / (|E0| + positive work put in): no motion
+        can exceed 1 (damping only takes energy out); 0 while nothing was put in."""
+        budget = abs(self.E0) + self.W_in
+        return self.E / budget if budget > 0.0 else 0.0
 
     @property
     def scale(self) -> float:
@@ -163,6 +177,15 @@ def integrate(model, stepper, t_end: float, dt: float, q0=None, v0=None, t0: flo
             if not (np.all(np.isfinite(s_new.q)) and np.all(np.isfinite(s_new.v))):
                 raise IntegrationError(f"non-finite state at t = {t1:.6g} s", t1)
             audit.update(s, s_new, info.work)
+            if not math.isfinite(audit.E):
+                raise IntegrationError(f"non-finite energy at t = {t1:.6g} s (an element's "
+                                       "force or potential overflowed)", t1)
+            if audit.gain() > ENERGY_GAIN_LIMIT:
+                raise IntegrationError(
+                    f"numerically unstable at t = {t1:.6g} s: the mechanical energy "
+                    f"({audit.E:.3g} J) is {audit.gain():.3g} times what the initial state "
+                    "and the work put in can supply; the scheme is making energy (a stiff "
+                    "switch stepped over: use newmark-events or bathe, or a smaller dt)", t1)
             s = s_new
             stats.steps += 1
             stats.iterations += info.iterations
@@ -203,9 +226,10 @@ def _advance(stepper, s: State, dt: float, halvings_left: int, depth: int,
         return s1
     except StepFailure as why:
         if halvings_left == 0:
+            tried = f"even at dt = {dt:.3g} s after {depth} halvings" if depth else \
+                f"at dt = {dt:.3g} s (halving is off)" if halvings_left == depth == 0 else ""
             raise IntegrationError(
-                f"the step from t = {s.t:.9g} s did not converge even at dt = {dt:.3g} s "
-                f"after {depth} halvings: {why}", s.t) from None
+                f"the step from t = {s.t:.9g} s did not converge {tried}: {why}", s.t) from None
         info.halvings += 1
         half = 0.5 * dt
         s_mid = _advance(stepper, s, half, halvings_left - 1, depth + 1, info)
