@@ -1,11 +1,42 @@
 # GEARS: build of the compiled parts and registration of the test suite with CTest.
-# The compiled time-stepping kernel (rotor/kernel) is added by a later change; until then
-# this file only registers the Python test suite, so `ctest` runs the same tests as
-# `./gears test`.
+#
+# The compiled part is the native time-stepping kernel (rotor/kernel): a shared library,
+# build/libgears_kernel.so, that rotor/native.py loads with ctypes. The ./gears bootstrap
+# runs `cmake -S . -B build && cmake --build build` whenever this file or anything under
+# rotor/kernel changes; without a compiler the Python engine still works.
 cmake_minimum_required(VERSION 3.18)
-project(gears LANGUAGES NONE)
+project(gears LANGUAGES C CXX)
 
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
+find_package(LAPACK REQUIRED)       # dgetrf/dgetrs (finds BLAS too)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+add_library(gears_kernel SHARED rotor/kernel/gears_kernel.cpp)
+set_target_properties(gears_kernel PROPERTIES
+  CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON
+  LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+target_include_directories(gears_kernel PRIVATE rotor/kernel)
+target_link_libraries(gears_kernel PRIVATE ${LAPACK_LIBRARIES})
+
+# -O3, and no contraction of a*b+c into fused multiply-adds: the kernel follows the Python
+# engine's element-by-element arithmetic, which numpy evaluates unfused.
+# GEARS_NATIVE_ARCH=ON tunes for the build machine (the kernel is built where it runs);
+# OFF gives a portable binary.
+option(GEARS_NATIVE_ARCH "tune the kernel for the build machine (-march=native)" ON)
+include(CheckCXXCompilerFlag)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(gears_kernel PRIVATE -O3 -ffp-contract=off -fno-math-errno
+                         -Wall -Wextra -Wno-unused-parameter)
+  if(GEARS_NATIVE_ARCH)
+    check_cxx_compiler_flag(-march=native GEARS_HAS_MARCH_NATIVE)
+    if(GEARS_HAS_MARCH_NATIVE)
+      target_compile_options(gears_kernel PRIVATE -march=native)
+    endif()
+  endif()
+endif()
 
 enable_testing()
 add_test(NAME pytest
