@@ -12,7 +12,8 @@ A ladder of problems with trustworthy references:
 For the last two the reference is a very fine event-located Newmark run, confirmed by an
 independent method (coupling.ivp_reference: scipy's solve_ivp with events, tight
 tolerance); the agreement of the two is part of the report. For each problem, scheme and
-dt: the largest error of S over B0, the error of the peak impact force, the largest error
+dt: the largest error of S over B0 (S without its pitch-error term, which jumps once per
+revolution), the error of the peak impact force, the largest error
 of the contact onset times, the energy-balance residual, the wall time (one warm-up run,
 then the median of ``repeats``), iterations per step and factorizations. solve_ivp also
 runs as a peer, with its tolerance as the parameter along its line.
@@ -70,7 +71,7 @@ class Trace:
     """What a run is judged on, sampled at its step times."""
 
     t: np.ndarray
-    S: np.ndarray            # relative displacement [m]
+    S: np.ndarray            # relative displacement without the pitch-error term [m]
     F: np.ndarray            # impact force magnitude (forward + reverse) [N]
     pen: np.ndarray          # (n_t, 2) penetration of each flank [m] (onsets: crossings of 0)
 
@@ -82,7 +83,11 @@ def _observe(model) -> tuple[Callable, dict]:
     def on_step(s, info):
         sig = gear.signals(s.t, s.q, s.v, s.a)
         rows["t"].append(s.t)
-        rows["S"].append(sig[f"{gear.name}_S_m"])
+        # S without its pitch-error term E: E jumps by e once per revolution (the paper's
+        # sawtooth), and a pointwise comparison across the jump would measure only when
+        # each run's samples fall on either side of it (e / B0 = 0.17 on the grinder).
+        # The error of the rotations themselves is in what is left.
+        rows["S"].append(sig[f"{gear.name}_S_m"] - gear.pitch_error(s.q))
         rows["F"].append(abs(sig[f"{gear.name}_impact_force_N"]))
         rows["pen"].append((sig[f"{gear.name}_S_m"] - sig[f"{gear.name}_backlash_forward_m"],
                             -sig[f"{gear.name}_S_m"] - sig[f"{gear.name}_backlash_reverse_m"]))

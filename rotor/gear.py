@@ -231,6 +231,10 @@ class GearImpact(Nonlinear):
         self.k, self.c, self.B0 = pair.k, pair.c, pair.B0
         self._active = (False, False)
 
+    def pitch_error(self, q) -> float:
+        """E = E_p - E_g [m], the pitch-error term of S at q (paper Eqs. 5-6)."""
+        return self._errors(q)[0]
+
     def _errors(self, q):
         """E = E_p - E_g along t [m], and dE/dq as (slope on theta_p, slope on theta_g)."""
         Ep, dEp = self.pair.error_p(self.w_theta_p @ q)
