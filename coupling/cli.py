@@ -137,9 +137,12 @@ def cmd_run(args) -> int:
     scene = load_scene(args.scene)
     out = Path(args.output or Path("results") / scene.name)
     _say(f"gears: running {scene.name!r} to t = {scene.solver.t_end_s:g} s "
-         f"(dt = {scene.solver.dt_s:g} s, engine python), output in {out}/")
+         f"(dt = {scene.solver.dt_s:g} s, engine {args.engine or 'native if built'}), "
+         f"output in {out}/")
     run = run_scene(scene, out, progress=_progress(scene.solver.t_end_s),
-                    plots=False if args.no_plots else None)
+                    plots=False if args.no_plots else None, say=_say,
+                    engine=args.engine or "auto")
+    _say(f"gears: engine {run.summary['engine']}")
     _print_summary(run.summary)
     _say(f"gears: wrote {len(run.files)} files to {out}/")
     return 0
@@ -168,8 +171,9 @@ def cmd_demo(args) -> int:
     _say("gears demo: the grinder start-up of the paper: built-in housing CAD -> modes "
          "(cached) -> coupled rotor-housing start-up -> plots, summary, ParaView files")
     _say(describe_scene(scene))
-    run = run_scene(scene, out, progress=_progress(scene.solver.t_end_s), say=_say)
-    _say("")
+    run = run_scene(scene, out, progress=_progress(scene.solver.t_end_s), say=_say,
+                    engine=args.engine or "auto")
+    _say(f"\ngears demo: engine {run.summary['engine']}")
     _print_summary(run.summary, paper=True)
     _say(f"\ngears demo: {time.perf_counter() - t0:.1f} s in all; files in {out}/:")
     groups = (("summary and signals", lambda f: f.suffix in (".json", ".h5")
@@ -331,6 +335,15 @@ def _run_modes(result, h5: Path):
 def cmd_bench(args) -> int:
     import json
 
+    if args.what == "engine":
+        from .bench import run_bench
+
+        out = Path(args.output)
+        _say(f"gears bench: the native engine against Python and solve_ivp; output in {out}/")
+        files = run_bench(out, repeats=args.repeats, quick=args.quick,
+                          python_window_s=args.python_window_s, say=_say)
+        _say(f"gears bench: wrote {', '.join(str(f) for f in files)}")
+        return 0
     from .housing_source import modes_request
     from .scene import load_scene
 
@@ -490,6 +503,9 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("scene", help="scene file or built-in scene name")
     r.add_argument("-o", "--output", help="output folder (default results/SCENE)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    r.add_argument("--engine", choices=["python", "native"],
+                   help="time loop: the compiled kernel (default when it is built and runs "
+                        "the scene) or the Python reference")
     r.set_defaults(func=cmd_run)
 
     d = sub.add_parser("demo", help="run the main job: the grinder start-up",
@@ -497,6 +513,8 @@ def parser() -> argparse.ArgumentParser:
                                    "housing CAD through its modes to the coupled run, with "
                                    "plots, summary and a comparison with the paper.")
     d.add_argument("-o", "--output", default="results/demo", help="output folder")
+    d.add_argument("--engine", choices=["python", "native"],
+                   help="time loop: the compiled kernel (default when it is built) or Python")
     d.set_defaults(func=cmd_demo)
 
     t = sub.add_parser("test", help="run the test suite",
@@ -544,15 +562,25 @@ def parser() -> argparse.ArgumentParser:
     e.set_defaults(func=cmd_export)
 
     b = sub.add_parser("bench", help="benchmarks",
-                       description="Benchmarks (medians of repeated runs). `gears bench modes "
+                       description="Benchmarks (medians of repeated runs). `gears bench -o "
+                                   "DIR` (what = engine): the native kernel against the Python "
+                                   "engine and scipy's solve_ivp, the coupled grinder start-up, "
+                                   "a 54-DOF linear rotor and the cost's scaling "
+                                   "(DIR/bench.json, DIR/bench.md). `gears bench modes "
                                    "SCENE`: the same housing K and M solved by SLEPc and by "
                                    "scipy's eigsh in shift-invert mode.")
-    b.add_argument("what", choices=["modes"], help="what to benchmark")
+    b.add_argument("what", nargs="?", default="engine", choices=["engine", "modes"],
+                   help="what to benchmark (default engine)")
     b.add_argument("scene", nargs="?", default="grinder", help="scene with a [housing]")
     b.add_argument("-o", "--output", default="results/bench", help="output folder")
     b.add_argument("--n-modes", type=int, default=20, help="modes to compute")
     b.add_argument("--mesh-size", type=float, help="global mesh size [m]")
     b.add_argument("--repeats", type=int, default=3, help="repeats (the median is reported)")
+    b.add_argument("--quick", action="store_true",
+                   help="engine: short windows and small sizes (a check that it runs)")
+    b.add_argument("--python-window-s", type=float, default=0.05,
+                   help="engine: the window of the coupled grinder the Python engine runs "
+                        "(its cost is scaled per step) [s]")
     b.set_defaults(func=cmd_bench)
 
     st = sub.add_parser("study", help="parameter studies of a housed scene",

@@ -16,7 +16,7 @@ from rotor.integrators import SCHEMES, IntegrationError, integrate
 from .build import build_rotor
 from .errors import GearsInputError, GearsRunError
 from .partitioned import RELAXATIONS, PartitionedStepper
-from .results import Recorder, Result, summarize, write_h5, write_summary
+from .results import Recorder, Result, layout_description, summarize, write_h5, write_summary
 from .scene import Scene
 
 log = logging.getLogger(__name__)
@@ -66,9 +66,13 @@ def housing_modes(scene: Scene, cache_dir: Path, say: Callable[[str], None] = te
 
 def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[float] = None,
              dt: Optional[float] = None, modes=None, cache_dir: Optional[Path] = None,
-             say: Callable[[str], None] = tell):
+             say: Callable[[str], None] = tell, engine: str = "python"):
     """Integrate a scene. Returns (result, stats); a failure raises GearsRunError with the
     partial (result, stats) attached.
+
+    ``engine``: 'python' (the reference), or 'native' / 'auto' (the compiled kernel when it
+    is built and runs this scene, else Python, saying why); ``result.meta["engine"]`` says
+    which ran.
 
     A scene with [housing] runs coupled to its modal housing: ``modes`` (ModesData) if
     given, else the modes file cached in ``cache_dir`` (default ``results/<scene>``),
@@ -84,21 +88,28 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
         modes = None
     model = build_rotor(scene, modes)
     sv = scene.solver
-    stepper = make_stepper(scene, model)
-    recorder = Recorder(model, scene.output.sample_interval_s, probes_of(scene, model),
-                        state_interval=scene.output.state_interval_s)
+    plan = native_plan(scene, model, dt or sv.dt_s, say) if engine != "python" else None
     try:
-        stats = integrate(model, stepper, t_end or sv.t_end_s, dt or sv.dt_s,
-                          max_halvings=sv.max_halvings, on_step=recorder, progress=progress)
+        if plan is None:
+            stepper = make_stepper(scene, model)
+            recorder = Recorder(model, scene.output.sample_interval_s, probes_of(scene, model),
+                                state_interval=scene.output.state_interval_s)
+            stats = integrate(model, stepper, t_end or sv.t_end_s, dt or sv.dt_s,
+                              max_halvings=sv.max_halvings, on_step=recorder, progress=progress)
+        else:
+            recorder = NativeRecorder(model)
+            stats = recorder.run(plan, t_end or sv.t_end_s, dt or sv.dt_s, sv.max_halvings,
+                                 scene.output, progress)
     except IntegrationError as exc:
-        meta = {"scene": scene.name, "status": "failed"}
+        meta = {"scene": scene.name, "status": "failed",
+                "engine": "python" if plan is None else "native"}
         if modes_file is not None:
             meta["modes_file"] = str(Path(modes_file).resolve())
         result = recorder.result(meta)
         result.modes = modes
         raise GearsRunError(f"{scene.name}: the run stopped at t = {exc.t:.6g} s: {exc}",
                             partial=(result, exc.stats)) from None
-    meta = {"scene": scene.name, "status": "ok"}
+    meta = {"scene": scene.name, "status": "ok", "engine": "python" if plan is None else "native"}
     if modes is not None:
         meta.update(coupling=scene.housing.coupling, housing_modes=int(modes.n_modes),
                     housing_rigid_modes=int(modes.n_rigid_modes))
@@ -107,6 +118,42 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
     result = recorder.result(meta)
     result.modes = modes
     return result, stats
+
+
+def native_plan(scene: Scene, model, dt: float, say: Callable[[str], None] = tell):
+    """The native kernel's plan of this run (rotor.native), or None when the kernel is not
+    built or does not run this scene: then the Python engine runs, and ``say`` tells why."""
+    from rotor import native
+
+    sv, h = scene.solver, scene.housing
+    try:
+        return native.prepare(model, scheme=sv.scheme, coupling=h.coupling if h else None,
+                              probes=probes_of(scene, model), rtol=sv.rtol,
+                              max_iterations=sv.max_iterations, dt=dt)
+    except native.NativeUnsupported as exc:
+        say(f"engine python: {exc}")
+        return None
+
+
+class NativeRecorder:
+    """The Recorder's part for the native engine: runs a plan, keeps what the kernel
+    recorded, and gives the same Result as coupling.results.Recorder."""
+
+    def __init__(self, model):
+        self.model, self.recording = model, None
+
+    def run(self, plan, t_end, dt, max_halvings, output, progress=None):
+        try:
+            self.recording, stats = plan.run(t_end, dt, max_halvings, output.sample_interval_s,
+                                             output.state_interval_s, progress=progress)
+        except IntegrationError as exc:
+            self.recording = exc.recording
+            raise
+        return stats
+
+    def result(self, meta=None) -> Result:
+        return Result(dict(self.recording.columns), meta or {}, states=dict(self.recording.states),
+                      layout=layout_description(self.model.layout))
 
 
 def make_stepper(scene: Scene, model):
@@ -122,9 +169,11 @@ def make_stepper(scene: Scene, model):
 
 
 def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
-              plots: Optional[bool] = None, say: Callable[[str], None] = tell) -> RunOutput:
+              plots: Optional[bool] = None, say: Callable[[str], None] = tell,
+              engine: str = "python") -> RunOutput:
     """Run a scene and write result.h5, summary.json and the plots into ``out_dir`` (and,
-    for a housed scene, its cached modes file; ``say`` tells when it is regenerated)."""
+    for a housed scene, its cached modes file; ``say`` tells when it is regenerated).
+    ``engine`` as for :func:`simulate`; the summary's "engine" says which ran."""
     out_dir = Path(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -134,12 +183,13 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
         raise GearsInputError(f"{out_dir}: expected a folder GEARS can write to ({exc})") from None
     failure = None
     try:
-        result, stats = simulate(scene, progress, cache_dir=out_dir, say=say)
+        result, stats = simulate(scene, progress, cache_dir=out_dir, say=say, engine=engine)
     except GearsRunError as exc:
         failure = exc
         result, stats = exc.partial
     summary = summarize(result, stats)
-    summary = {"scene": scene.name, "engine": "python", "scheme": scene.solver.scheme,
+    summary = {"scene": scene.name, "engine": result.meta.get("engine", "python"),
+               "scheme": scene.solver.scheme,
                "dt_s": scene.solver.dt_s, **summary, **stats.extra}
     if scene.housing is not None:
         summary.setdefault("coupling", scene.housing.coupling)

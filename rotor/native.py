@@ -47,12 +47,12 @@ from .elements import (Bearing, Gyroscopic, _BearingSignals, _BilinearAxial,
                        _MotorTorque, _QuadraticLoss, _Unbalance, linear_motor_law,
                        table_motor_law)
 from .gear import GearImpact
-from .integrators.base import IntegrationError, RunStats, initial_state
+from .integrators.base import ENERGY_GAIN_LIMIT, IntegrationError, RunStats, initial_state
 
 LIBRARY = "libgears_kernel.so"
 ROOT = Path(__file__).resolve().parents[1]
 NI, ND = 24, 16            # record sizes, as GK_NI, GK_ND in gears_kernel.h
-ABI_VERSION = 1
+ABI_VERSION = 2
 
 # element and signal kinds (gears_kernel.h)
 UNBALANCE, BILINEAR, QUADLOSS, MOTOR, MOTOR_REACTION, GYRO, GEAR = 1, 2, 3, 4, 5, 6, 7
@@ -85,6 +85,7 @@ class GkSpec(ctypes.Structure):
                 ("sig_d", ctypes.c_void_p), ("n_signals", ctypes.c_int32),
                 ("beta", ctypes.c_double), ("gamma", ctypes.c_double), ("rtol", ctypes.c_double),
                 ("max_iterations", ctypes.c_int32), ("max_halvings", ctypes.c_int32),
+                ("energy_gain_limit", ctypes.c_double),
                 ("t0", ctypes.c_double), ("dt", ctypes.c_double), ("t_end", ctypes.c_double),
                 ("last_h", ctypes.c_double), ("n_steps", ctypes.c_int64),
                 ("q0", ctypes.c_void_p), ("v0", ctypes.c_void_p), ("a0", ctypes.c_void_p),
@@ -115,6 +116,7 @@ class GkStatus(ctypes.Structure):
                 ("fail_depth", ctypes.c_int32), ("dense_fallbacks", ctypes.c_int32),
                 ("fail_t", ctypes.c_double), ("fail_dt", ctypes.c_double),
                 ("why_t1", ctypes.c_double), ("why_dt", ctypes.c_double),
+                ("fail_E", ctypes.c_double), ("fail_gain", ctypes.c_double),
                 ("wall_s", ctypes.c_double)]
 
 
@@ -598,6 +600,7 @@ def _run(plan: Plan, t_end, dt, max_halvings, sample_interval, state_interval, q
                   n_sig_ops=plan.n_sig_ops, sig_i=_ptr(A["sig_i"]), sig_d=_ptr(A["sig_d"]),
                   n_signals=n_sig, beta=plan.beta, gamma=plan.gamma, rtol=plan.rtol,
                   max_iterations=plan.max_iterations, max_halvings=int(max_halvings),
+                  energy_gain_limit=float(ENERGY_GAIN_LIMIT),
                   t0=float(t0), dt=float(dt), t_end=float(t_end), last_h=float(last_h),
                   n_steps=n_steps, q0=_ptr(init["q0"]), v0=_ptr(init["v0"]),
                   a0=_ptr(init["a0"]), fn0=_ptr(init["fn0"]),
@@ -665,14 +668,25 @@ def _failure(st: GkStatus, max_iterations: int) -> IntegrationError:
     """The IntegrationError integrate() raises for the same failure, word for word."""
     if st.fail_kind == 2:
         return IntegrationError(f"non-finite state at t = {st.fail_t:.6g} s", st.fail_t)
+    if st.fail_kind == 3:
+        return IntegrationError(f"non-finite energy at t = {st.fail_t:.6g} s (an element's "
+                                "force or potential overflowed)", st.fail_t)
+    if st.fail_kind == 4:
+        return IntegrationError(
+            f"numerically unstable at t = {st.fail_t:.6g} s: the mechanical energy "
+            f"({st.fail_E:.3g} J) is {st.fail_gain:.3g} times what the initial state "
+            "and the work put in can supply; the scheme is making energy (a stiff "
+            "switch stepped over: use newmark-events or bathe, or a smaller dt)", st.fail_t)
     if st.why_kind == 1:
         why = f"non-finite unbalanced force at t = {st.why_t1:.9g} s"
     else:
         why = (f"no convergence in {max_iterations} iterations at "
                f"t = {st.why_t1:.9g} s (dt = {st.why_dt:.3g} s)")
-    return IntegrationError(
-        f"the step from t = {st.fail_t:.9g} s did not converge even at dt = "
-        f"{st.fail_dt:.3g} s after {st.fail_depth} halvings: {why}", st.fail_t)
+    depth = st.fail_depth
+    tried = (f"even at dt = {st.fail_dt:.3g} s after {depth} halvings" if depth
+             else f"at dt = {st.fail_dt:.3g} s (halving is off)")
+    return IntegrationError(f"the step from t = {st.fail_t:.9g} s did not converge {tried}: "
+                            f"{why}", st.fail_t)
 
 
 __all__ = ["NativeUnsupported", "NativeUnavailable", "Plan", "Recording", "available",

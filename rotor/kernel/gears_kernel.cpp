@@ -413,12 +413,14 @@ struct Run {
           break;
         }
         case GK_BILINEAR: {
+          // the branch: +1 beyond the knee on the positive side, -1 on the negative side,
+          // 0 inside; the outer branches are distinct states (same tangent)
           double ea = e.r[0].dot(q);
-          double over = std::fabs(ea) - e.d[1];
-          bool outside = over > 0.0;
-          sbits[e.state_off] = outside;
-          if (outside) {
-            double f = std::copysign(e.d[0] * over, ea);
+          const double knee = e.d[1];
+          int branch = ea - knee > 0.0 ? 1 : (-ea - knee > 0.0 ? -1 : 0);
+          sbits[e.state_off] = (uint8_t)(branch == 0 ? 0 : (branch > 0 ? 1 : 2));
+          if (branch) {
+            double f = std::copysign(e.d[0] * (std::fabs(ea) - knee), ea);
             const Row &w = e.r[0];
             for (int32_t k = 0; k < w.n; ++k) f_c[w.idx[k]] -= f * w.val[k];
           }
@@ -965,7 +967,8 @@ struct Run {
   }
 
   // ------------------------------------------------------------------- the loop
-  void audit(const State &s0, const State &s1) {
+  // EnergyAudit.update; returns the mechanical energy E of s1.
+  double audit(const State &s0, const State &s1) {
     cv(s0.v.data(), tmp.data());
     cv(s1.v.data(), tmp2.data());
     double dW = 0.0;
@@ -979,6 +982,7 @@ struct Run {
     E_max = std::max(E_max, std::fabs(E));
     residual = E - E0 - W;
     residual_max = std::max(residual_max, std::fabs(residual));
+    return E;
   }
 
   void publish() {
@@ -1021,7 +1025,24 @@ struct Run {
         failed = true;
         break;
       }
-      audit(cur, next);
+      double E = audit(cur, next);
+      if (!std::isfinite(E)) {
+        st.fail_kind = 3;
+        st.fail_t = t1;
+        failed = true;
+        break;
+      }
+      // EnergyAudit.gain: E over |E0| + the positive work put in
+      double budget_J = std::fabs(E0) + W_in;
+      double gain = budget_J > 0.0 ? E / budget_J : 0.0;
+      if (gain > sp.energy_gain_limit) {
+        st.fail_kind = 4;
+        st.fail_t = t1;
+        st.fail_E = E;
+        st.fail_gain = gain;
+        failed = true;
+        break;
+      }
       std::swap(cur, next);
       ++st.steps;
       st.iterations += its;

@@ -17,7 +17,7 @@
 extern "C" {
 #endif
 
-#define GK_ABI_VERSION 1
+#define GK_ABI_VERSION 2
 
 /* Each nonlinear element and each signal operation is a fixed-size record of GK_NI ints
  * and GK_ND doubles; variable-length data (tables, index lists, matrices) live in the
@@ -84,6 +84,7 @@ typedef struct gk_spec {
   /* scheme: Newmark */
   double beta, gamma, rtol;
   int32_t max_iterations, max_halvings;
+  double energy_gain_limit;      /* stop when E / (|E0| + positive work) exceeds it */
 
   /* time grid: n_steps steps of dt from t0, then one of last_h if last_h > 0 */
   double t0, dt, t_end, last_h;
@@ -122,7 +123,8 @@ typedef struct gk_status {
   int64_t iterations, halvings, factorizations;
   double energy_residual_J, energy_residual_max_J, energy_scale_J;
   /* failure: kind 1, a step did not converge even after the halvings; kind 2, a
-   * non-finite state after a step */
+   * non-finite state after a step; kind 3, a non-finite energy; kind 4, an energy above
+   * energy_gain_limit times its budget (numerically unstable) */
   int32_t fail_kind;
   int32_t why_kind;              /* 1 non-finite unbalanced force, 2 no convergence */
   int32_t fail_depth;
@@ -130,6 +132,7 @@ typedef struct gk_status {
   double fail_t;                 /* kind 1: start of the failing sub-step; kind 2: t1 */
   double fail_dt;                /* the failing sub-step's dt */
   double why_t1, why_dt;         /* the innermost failure's t1 and dt */
+  double fail_E, fail_gain;      /* kind 4: the energy [J] and its ratio to the budget */
   double wall_s;                 /* time spent in gk_run so far [s] */
 } gk_status;
 

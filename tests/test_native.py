@@ -1,0 +1,274 @@
+"""The native kernel (rotor/kernel, rotor/native.py) against the Python engine.
+
+Reference: the Python engine (rotor.integrators.integrate with NewmarkStepper and
+coupling.results.Recorder), run on the same scenes. Tolerance: every recorded signal
+within 1e-9 of its peak (the engines sum their matrix-vector products in different
+orders, so they agree to round-off, not bit for bit; observed about 1e-11 through the
+grinder's first impacts), identical time grids, step, iteration, halving and
+factorization counts, and the same failure message word for word for a run that stops.
+
+The kernel is the one in build/ (./gears builds it); when it is missing the test builds
+it in a temporary folder with CMake, and skips only when there is no compiler.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coupling.errors import GearsRunError
+from coupling.run import simulate
+from coupling.scene import load_scene
+from rotor import native
+
+from .test_coupled import grinder_housing
+
+ROOT = Path(__file__).resolve().parents[1]
+RTOL = 1e-9
+
+
+@pytest.fixture(scope="module", autouse=True)
+def kernel(tmp_path_factory):
+    """The kernel library: build/'s, or one built here."""
+    ok, why = native.available()
+    if ok:
+        yield native.library_path()
+        return
+    if not (shutil.which("cmake") and (shutil.which("g++") or shutil.which("c++"))):
+        pytest.skip(f"no native kernel ({why}) and no C++ compiler or CMake to build one")
+    build = tmp_path_factory.mktemp("kernel-build")
+    for cmd in (["cmake", "-S", str(ROOT), "-B", str(build)],
+                ["cmake", "--build", str(build), "-j", "2"]):
+        subprocess.run(cmd, check=True, capture_output=True)
+    old = os.environ.get("GEARS_KERNEL_LIB")
+    os.environ["GEARS_KERNEL_LIB"] = str(build / native.LIBRARY)
+    ok, why = native.available()
+    assert ok, why
+    yield native.library_path()
+    if old is None:
+        os.environ.pop("GEARS_KERNEL_LIB", None)
+    else:
+        os.environ["GEARS_KERNEL_LIB"] = old
+
+
+def short(scene, t_end, **solver):
+    return dataclasses.replace(scene, solver=dataclasses.replace(scene.solver, t_end_s=t_end,
+                                                                  **solver))
+
+
+def both(scene, modes=None):
+    messages = []
+    py, py_stats = simulate(scene, modes=modes, engine="python")
+    nat, nat_stats = simulate(scene, modes=modes, engine="native", say=messages.append)
+    assert messages == [] and nat.meta["engine"] == "native", messages
+    assert py.meta["engine"] == "python"
+    return (py, py_stats), (nat, nat_stats)
+
+
+def assert_same_run(py, py_stats, nat, nat_stats):
+    """Every recorded signal within RTOL of its peak; the same grid and counts."""
+    assert list(nat.signals) == list(py.signals)
+    assert np.array_equal(nat.t, py.t)
+    for name, ref in py.signals.items():
+        got = nat.signals[name]
+        assert got.shape == ref.shape, name
+        assert np.all(np.isfinite(got)), name
+        peak = np.max(np.abs(ref))
+        err = np.max(np.abs(got - ref))
+        assert err <= RTOL * peak or (peak == 0.0 and err == 0.0), \
+            f"{name}: largest difference {err:.3g} against a peak of {peak:.3g}"
+    assert np.array_equal(nat.signals["iterations"], py.signals["iterations"])
+    for key in ("steps", "iterations", "halvings", "factorizations", "max_iterations",
+                "status", "message"):
+        assert getattr(nat_stats, key) == getattr(py_stats, key), key
+    assert nat_stats.t_end == py_stats.t_end
+    scale = py_stats.energy_scale_J
+    assert abs(nat_stats.energy_scale_J - scale) <= RTOL * scale
+    assert abs(nat_stats.energy_residual_max_J - py_stats.energy_residual_max_J) <= RTOL * scale
+    if py.states:
+        assert np.array_equal(nat.states["time_s"], py.states["time_s"])
+        q_py, q_nat = py.states["q"], nat.states["q"]
+        assert q_nat.shape == q_py.shape
+        # per DOF kind (translations, rotations, modal coordinates): against its peak
+        names = py.layout["dof_names"]
+        kinds = np.array([n.rsplit(".", 1)[-1][:5] for n in names])
+        for k in set(kinds):
+            cols = kinds == k
+            peak = np.max(np.abs(q_py[:, cols]))
+            assert np.max(np.abs(q_nat[:, cols] - q_py[:, cols])) <= RTOL * peak + 1e-300, k
+
+
+def test_gear_pair_start_up_through_impacts_matches_python():
+    """gear-pair (torsion only, motor, fan and brush losses), 60 ms from rest: both flanks
+    hit (forward and reverse contact states recorded)."""
+    (py, ps), (nat, ns) = both(short(load_scene("gear-pair"), 0.06))
+    assert_same_run(py, ps, nat, ns)
+    state = py.signals["mesh_contact_state"]
+    assert np.any(state > 0) and np.any(state < 0)
+
+
+def test_grinder_rigid_first_impacts_match_python():
+    """grinder-rigid (bevel pair with the paper's pitch errors, bilinear rear bearing,
+    four bearings, losses, pulsating motor), 20 ms from rest, through the first impacts."""
+    (py, ps), (nat, ns) = both(short(load_scene("grinder-rigid"), 0.02))
+    assert_same_run(py, ps, nat, ns)
+    assert np.max(np.abs(py.signals["bevel_impact_force_N"])) > 10.0
+    assert ps.factorizations >= 2          # more than one contact state met
+
+
+@pytest.mark.parametrize("residual", [False, True], ids=["modes", "modes+residual"])
+def test_coupled_grinder_on_synthetic_housing_matches_python(residual):
+    """The grinder scene (condensed coupling, motor reaction, 20 Hz suspension) on a 3 kg
+    block housing with one elastic mode (tests/test_coupled.py), 20 ms; with a residual
+    flexibility the seats get massless static-correction DOFs."""
+    scene, modes = grinder_housing(3.0)
+    if residual:
+        n = 3 * len(modes.seat_names)
+        modes = dataclasses.replace(modes, residual_flexibility_m_per_N=2e-8 * np.eye(n))
+    scene = short(scene, 0.02)
+    (py, ps), (nat, ns) = both(scene, modes)
+    assert_same_run(py, ps, nat, ns)
+    assert "housing_accelerometer_accel_y_m_per_s2" in nat.signals
+    if residual:
+        assert any(".res" in n for n in nat.layout["dof_names"])
+
+
+def test_jeffcott_gyroscopic_unbalance_matches_python():
+    """jeffcott: gyroscopic terms at the current speed and a rotating unbalance, 0.1 s."""
+    (py, ps), (nat, ns) = both(short(load_scene("jeffcott"), 0.1))
+    assert_same_run(py, ps, nat, ns)
+
+
+def test_pitch_error_tables_damped_contact_and_motor_table_match_python():
+    """gear-pair variants: per-tooth pitch-error tables and sinusoids, contact damping
+    (the no-pull clamp acts while the damped flanks separate), a motor torque table with
+    a switch-on time; 60 ms each."""
+    base = load_scene("gear-pair")
+    g = base.gears[0]
+    rng = np.random.default_rng(1)
+    table = dataclasses.replace(
+        g.pitch_error, kind="table", pinion_table_m=tuple(2e-5 * rng.standard_normal(14)),
+        gear_table_m=tuple(2e-5 * rng.standard_normal(35)))
+    sine = dataclasses.replace(g.pitch_error, kind="sinusoid", pinion_m=3e-5, gear_m=2e-5,
+                               pinion_phase_rad=0.3, gear_phase_rad=-1.1)
+    motor = dataclasses.replace(base.motor, stall_torque_Nm=None, no_load_speed_rad_per_s=None,
+                                speed_table_rad_per_s=(0.0, 400.0, 900.0, 1500.0),
+                                torque_table_Nm=(0.8, 0.6, 0.3, 0.0), switch_on_s=0.002)
+    for pe, c, m in ((table, 30.0, base.motor), (sine, 0.0, motor)):
+        gear = dataclasses.replace(g, pitch_error=pe, contact_damping_N_s_per_m=c)
+        scene = short(dataclasses.replace(base, gears=(gear,), motor=m), 0.06)
+        (py, ps), (nat, ns) = both(scene)
+        assert_same_run(py, ps, nat, ns)
+        if c:
+            assert np.any(py.signals["mesh_damping_force_N"] != 0.0)
+
+
+def _failing(scene, modes=None, engine="python"):
+    with pytest.raises(GearsRunError) as info:
+        simulate(scene, modes=modes, engine=engine)
+    result, stats = info.value.partial
+    return str(info.value), result, stats
+
+
+@pytest.mark.parametrize("halvings", [2, 0])
+def test_a_diverging_run_stops_with_the_same_message_and_partial_results(halvings):
+    """gear-pair with one Newton iteration allowed per step: the first impact cannot
+    converge, the step is halved ``halvings`` times and the run stops. Both engines stop
+    at the same step with the same message (halvings = 0: 'halving is off'), and the
+    partial results agree and are finite."""
+    scene = short(load_scene("gear-pair"), 0.06, max_iterations=1, max_halvings=halvings)
+    msg_py, py, ps = _failing(scene)
+    msg_nat, nat, ns = _failing(scene, engine="native")
+    assert msg_nat == msg_py
+    assert "did not converge" in msg_py
+    assert ("halving is off" in msg_py) == (halvings == 0)
+    assert nat.meta["engine"] == "native" and ns.status == "failed"
+    assert_same_run(py, ps, nat, ns)
+
+
+def test_an_unstable_run_stops_at_the_same_step_with_the_same_energy_message():
+    """gear-pair with a 1e11 N/m contact at dt = 10 us: the stiff impacts are stepped over
+    and the scheme makes energy; after 407 steps the energy exceeds twice its budget and
+    both engines stop there with the same message (the energy and its ratio to the budget
+    in it), and the same finite partial results."""
+    base = load_scene("gear-pair")
+    gear = dataclasses.replace(base.gears[0], contact_stiffness_N_per_m=1e11)
+    scene = short(dataclasses.replace(base, gears=(gear,)), 0.02)
+    msg_py, py, ps = _failing(scene)
+    msg_nat, nat, ns = _failing(scene, engine="native")
+    assert "numerically unstable" in msg_py and ps.steps > 100
+    assert msg_nat == msg_py
+    assert_same_run(py, ps, nat, ns)
+
+
+def test_what_the_kernel_does_not_run_falls_back_to_python_and_says_why():
+    """Another scheme and the partitioned couplings are Python-only: the run falls back,
+    one message names the reason, and the result says which engine ran."""
+    scene = short(load_scene("gear-pair"), 0.002)
+    scene = dataclasses.replace(scene, solver=dataclasses.replace(scene.solver,
+                                                                  scheme="generalized-alpha"))
+    messages = []
+    result, _ = simulate(scene, engine="native", say=messages.append)
+    assert result.meta["engine"] == "python"
+    assert len(messages) == 1 and "generalized-alpha" in messages[0], messages
+    hscene, modes = grinder_housing(3.0)
+    hscene = dataclasses.replace(short(hscene, 0.001), housing=dataclasses.replace(
+        hscene.housing, coupling="aitken"))
+    messages = []
+    result, _ = simulate(hscene, modes=modes, engine="native", say=messages.append)
+    assert result.meta["engine"] == "python" and "aitken" in messages[0]
+
+
+def test_prepare_refuses_an_unknown_motor_law():
+    """A Motor whose T0 is an arbitrary Python callable cannot be compiled: refused by
+    name, not run wrongly."""
+    from coupling.build import build_rotor
+
+    model = build_rotor(load_scene("gear-pair"))
+    motor_el = next(e for e in model.nonlinear if type(e).__name__ == "_MotorTorque")
+    motor_el.motor = dataclasses.replace(motor_el.motor, T0=lambda w: 0.5)
+    with pytest.raises(native.NativeUnsupported, match="torque law"):
+        native.prepare(model)
+
+
+def test_both_linear_solvers_give_the_same_run():
+    """The Woodbury solver (base LU + rank-one terms) and the dense LU per state give the
+    same coupled run to round-off, and the same counts."""
+    from coupling.build import build_rotor
+    from coupling.run import probes_of
+
+    scene, modes = grinder_housing(3.0)
+    model = build_rotor(scene, modes)
+    runs = {}
+    for solver in ("dense", "woodbury"):
+        plan = native.prepare(model, probes=probes_of(scene, model), solver=solver)
+        assert plan.solver == solver
+        runs[solver] = plan.run(0.01, scene.solver.dt_s, sample_interval=0.0)
+    (rd, sd), (rw, sw) = runs["dense"], runs["woodbury"]
+    assert sd.iterations == sw.iterations and sd.factorizations == sw.factorizations
+    assert "native_dense_fallbacks" not in sw.extra
+    for name, ref in rd.columns.items():
+        peak = np.max(np.abs(ref))
+        assert np.max(np.abs(rw.columns[name] - ref)) <= RTOL * peak + 1e-300, name
+
+
+def test_cli_run_native_says_which_engine_ran(tmp_path):
+    """`gears run gear-pair --engine native` writes summary.json with "engine": "native"
+    and `--engine python` with "python"."""
+    import json
+
+    from coupling.cli import main
+
+    scene_file = tmp_path / "pair.toml"
+    text = (ROOT / "coupling" / "scenes" / "gear-pair.toml").read_text()
+    scene_file.write_text(text.replace("t_end_s = 0.5", "t_end_s = 0.002"))
+    for engine in ("native", "python"):
+        out = tmp_path / engine
+        assert main(["run", str(scene_file), "--engine", engine, "--no-plots",
+                     "-o", str(out)]) == 0
+        assert json.loads((out / "summary.json").read_text())["engine"] == engine
