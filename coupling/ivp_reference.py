@@ -89,26 +89,29 @@ def integrate_ivp(model, t_end: float, t_eval, q0=None, v0=None, method: str = "
         J[n:, n:] = -Minv @ Ct
         return J
 
-    def states_after(t, y, direction):
-        """The discrete states just past (t, y), a tiny step along the motion."""
+    def step_past(t, y):
+        """(t + h, y + h y', states there): a tiny explicit step past a located switch.
+
+        The root of a switching function is found to the solver's tolerance, on either
+        side of the surface; restarting *at* it can leave the new regime's function at
+        -1e-14 instead of +0, and its next crossing would then go unseen. A step of
+        h = 1e-9 t_end (a state error of O(h^2)) puts the restart strictly inside the
+        new regime, whose states and signs are read there."""
         q, v = y[:n], y[n:]
         states = model.forces(t, q, v)[2]
-        f = rhs(t, y, states)
         h = 1e-9 * max(t_end, 1e-12)
-        yn = y + h * direction * f
-        return model.forces(t + h, yn[:n], yn[n:])[2]
+        yn = y + h * rhs(t, y, states)
+        return t + h, yn, model.forces(t + h, yn[:n], yn[n:])[2]
 
     wall0 = time.perf_counter()
     t, out_t, out_y, segments = 0.0, [], [], 0
-    states = states_after(0.0, y, 1.0)
+    states = model.forces(0.0, y[:n], y[n:])[2]
     while t < t_end * (1 - 1e-15) and segments < max_segments:
         segments += 1
         q, v = y[:n], y[n:]
         g = _switching(switchers, q, v)
         # Held-regime signs: +1 where the function is positive in this regime.
-        probe = y + 1e-9 * max(t_end, 1e-12) * rhs(t, y, states)
-        signs = np.where(_switching(switchers, probe[:n], probe[n:]) > 0, 1.0, -1.0) \
-            if len(g) else g
+        signs = np.where(g > 0, 1.0, -1.0)
 
         def make_event(i):
             def event(tt, yy, states=states):
@@ -127,10 +130,8 @@ def integrate_ivp(model, t_end: float, t_eval, q0=None, v0=None, method: str = "
             out_t.append(sol.t)
             out_y.append(sol.y.T)
         if sol.status == 1:              # an event: switch the regime and go on
-            hit = next(k for k, te in enumerate(sol.t_events) if te.size)
-            t_new, y = float(sol.t_events[hit][0]), sol.y_events[hit][0]
-            t = max(t_new, t + 1e-15 * max(t_end, 1.0))
-            states = states_after(t, y, 1.0)
+            hit = min((te[0], k) for k, te in enumerate(sol.t_events) if te.size)[1]
+            t, y, states = step_past(float(sol.t_events[hit][0]), sol.y_events[hit][0])
         else:
             t = t_end
     if t_eval.size and t_eval[0] == 0.0:
