@@ -163,11 +163,20 @@ def problems(quick: bool = False) -> list[Problem]:
                        gp.gears[0].backlash_m, dt_ref=4e-5 / 2 ** (6 if quick else 9),
                        note="fine event-located Newmark, confirmed by solve_ivp"))
     if not quick:
+        # The grinder rotor with its pitch errors as a smooth once-per-revolution sinusoid
+        # of the same amplitude. The paper's sawtooth jumps at theta = 0, where the gear
+        # sits at rest: its first contact falls on the jump, and which side of it the gear
+        # lands on decides the rest of the run (solve_ivp at different tolerances and the
+        # fixed-step schemes disagreed by 0.12 B0): an ill-conditioned reference.
         gr = load_scene("grinder-rigid")
+        g = gr.gears[0]
+        gr = dataclasses.replace(gr, gears=(dataclasses.replace(
+            g, pitch_error=dataclasses.replace(g.pitch_error, kind="sinusoid")),))
         out.append(Problem("grinder", lambda: build_rotor(gr), 0.02,
                            [4e-5 / 2 ** k for k in range(5)], gr.gears[0].backlash_m,
                            dt_ref=4e-5 / 2 ** 7,
-                           note="fine event-located Newmark, confirmed by solve_ivp"))
+                           note="grinder-rigid with sinusoidal pitch errors; fine "
+                                "event-located Newmark, confirmed by solve_ivp"))
     return out
 
 

@@ -98,8 +98,12 @@ def integrate_ivp(model, t_end: float, t_eval, q0=None, v0=None, method: str = "
         h = 1e-9 t_end (a state error of O(h^2)) puts the restart strictly inside the
         new regime, whose states and signs are read there."""
         q, v = y[:n], y[n:]
-        states = model.forces(t, q, v)[2]
         h = 1e-9 * max(t_end, 1e-12)
+        # Which regime lies ahead (the position part of the step is h v in any regime),
+        # then the step itself under that regime's law: under the old one, a force that
+        # jumps at the switch (contact damping) would leave an O(h) error in v.
+        ahead = y + h * rhs(t, y, model.forces(t, q, v)[2])
+        states = model.forces(t + h, ahead[:n], ahead[n:])[2]
         yn = y + h * rhs(t, y, states)
         return t + h, yn, model.forces(t + h, yn[:n], yn[n:])[2]
 
@@ -126,9 +130,9 @@ def integrate_ivp(model, t_end: float, t_eval, q0=None, v0=None, method: str = "
                            if method in ("Radau", "BDF", "LSODA") else {}))
         if sol.status < 0:
             raise RuntimeError(f"solve_ivp ({method}) failed at t = {t:.9g} s: {sol.message}")
-        if sol.t.size:
-            out_t.append(sol.t)
-            out_y.append(sol.y.T)
+        if np.size(sol.t):                # (a list, when t_eval has no point left)
+            out_t.append(np.asarray(sol.t))
+            out_y.append(np.asarray(sol.y).T)
         if sol.status == 1:              # an event: switch the regime and go on
             hit = min((te[0], k) for k, te in enumerate(sol.t_events) if te.size)[1]
             t, y, states = step_past(float(sol.t_events[hit][0]), sol.y_events[hit][0])
