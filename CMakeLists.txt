@@ -22,14 +22,16 @@ target_include_directories(gears_kernel PRIVATE rotor/kernel)
 target_link_libraries(gears_kernel PRIVATE ${LAPACK_LIBRARIES})
 
 # -O3, and no contraction of a*b+c into fused multiply-adds: the kernel follows the Python
-# engine's element-by-element arithmetic, which numpy evaluates unfused.
+# engine's element-by-element arithmetic, which numpy evaluates unfused (the inner products
+# sum in another order than numpy's BLAS anyway: the engines agree to round-off).
 # GEARS_NATIVE_ARCH=ON tunes for the build machine (the kernel is built where it runs);
 # OFF gives a portable binary.
 option(GEARS_NATIVE_ARCH "tune the kernel for the build machine (-march=native)" ON)
 include(CheckCXXCompilerFlag)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  # -fopenmp-simd: the `omp simd reduction` loops vectorize (no threads, no OpenMP runtime)
   target_compile_options(gears_kernel PRIVATE -O3 -ffp-contract=off -fno-math-errno
-                         -Wall -Wextra -Wno-unused-parameter)
+                         -fopenmp-simd -Wall -Wextra -Wno-unused-parameter)
   if(GEARS_NATIVE_ARCH)
     check_cxx_compiler_flag(-march=native GEARS_HAS_MARCH_NATIVE)
     if(GEARS_HAS_MARCH_NATIVE)

@@ -503,9 +503,10 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("scene", help="scene file or built-in scene name")
     r.add_argument("-o", "--output", help="output folder (default results/SCENE)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    r.add_argument("--engine", choices=["python", "native"],
+    r.add_argument("--engine", choices=["python", "native", "native-exact"],
                    help="time loop: the compiled kernel (default when it is built and runs "
-                        "the scene) or the Python reference")
+                        "the scene), the Python reference, or the kernel with numpy's "
+                        "arithmetic (native-exact: bit for bit the Python run, slower)")
     r.set_defaults(func=cmd_run)
 
     d = sub.add_parser("demo", help="run the main job: the grinder start-up",
@@ -513,7 +514,7 @@ def parser() -> argparse.ArgumentParser:
                                    "housing CAD through its modes to the coupled run, with "
                                    "plots, summary and a comparison with the paper.")
     d.add_argument("-o", "--output", default="results/demo", help="output folder")
-    d.add_argument("--engine", choices=["python", "native"],
+    d.add_argument("--engine", choices=["python", "native", "native-exact"],
                    help="time loop: the compiled kernel (default when it is built) or Python")
     d.set_defaults(func=cmd_demo)
 

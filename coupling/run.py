@@ -71,8 +71,9 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
     partial (result, stats) attached.
 
     ``engine``: 'python' (the reference), or 'native' / 'auto' (the compiled kernel when it
-    is built and runs this scene, else Python, saying why); ``result.meta["engine"]`` says
-    which ran.
+    is built and runs this scene, else Python, saying why), or 'native-exact' (the kernel
+    with numpy's arithmetic: bit for bit the Python run, slower); ``result.meta["engine"]``
+    says which ran.
 
     A scene with [housing] runs coupled to its modal housing: ``modes`` (ModesData) if
     given, else the modes file cached in ``cache_dir`` (default ``results/<scene>``),
@@ -88,7 +89,8 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
         modes = None
     model = build_rotor(scene, modes)
     sv = scene.solver
-    plan = native_plan(scene, model, dt or sv.dt_s, say) if engine != "python" else None
+    plan = native_plan(scene, model, dt or sv.dt_s, say, exact=engine == "native-exact") \
+        if engine != "python" else None
     try:
         if plan is None:
             stepper = make_stepper(scene, model)
@@ -101,15 +103,14 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
             stats = recorder.run(plan, t_end or sv.t_end_s, dt or sv.dt_s, sv.max_halvings,
                                  scene.output, progress)
     except IntegrationError as exc:
-        meta = {"scene": scene.name, "status": "failed",
-                "engine": "python" if plan is None else "native"}
+        meta = {"scene": scene.name, "status": "failed", "engine": engine_name(plan)}
         if modes_file is not None:
             meta["modes_file"] = str(Path(modes_file).resolve())
         result = recorder.result(meta)
         result.modes = modes
         raise GearsRunError(f"{scene.name}: the run stopped at t = {exc.t:.6g} s: {exc}",
                             partial=(result, exc.stats)) from None
-    meta = {"scene": scene.name, "status": "ok", "engine": "python" if plan is None else "native"}
+    meta = {"scene": scene.name, "status": "ok", "engine": engine_name(plan)}
     if modes is not None:
         meta.update(coupling=scene.housing.coupling, housing_modes=int(modes.n_modes),
                     housing_rigid_modes=int(modes.n_rigid_modes))
@@ -120,7 +121,8 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
     return result, stats
 
 
-def native_plan(scene: Scene, model, dt: float, say: Callable[[str], None] = tell):
+def native_plan(scene: Scene, model, dt: float, say: Callable[[str], None] = tell,
+                exact: bool = False):
     """The native kernel's plan of this run (rotor.native), or None when the kernel is not
     built or does not run this scene: then the Python engine runs, and ``say`` tells why."""
     from rotor import native
@@ -129,10 +131,17 @@ def native_plan(scene: Scene, model, dt: float, say: Callable[[str], None] = tel
     try:
         return native.prepare(model, scheme=sv.scheme, coupling=h.coupling if h else None,
                               probes=probes_of(scene, model), rtol=sv.rtol,
-                              max_iterations=sv.max_iterations, dt=dt)
+                              max_iterations=sv.max_iterations, dt=dt, exact=exact)
     except native.NativeUnsupported as exc:
         say(f"engine python: {exc}")
         return None
+
+
+def engine_name(plan) -> str:
+    """'python', 'native' or 'native-exact': what ran (summary.json's "engine")."""
+    if plan is None:
+        return "python"
+    return "native-exact" if plan.solver == "exact" else "native"
 
 
 class NativeRecorder:

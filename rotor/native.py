@@ -52,7 +52,7 @@ from .integrators.base import ENERGY_GAIN_LIMIT, IntegrationError, RunStats, ini
 LIBRARY = "libgears_kernel.so"
 ROOT = Path(__file__).resolve().parents[1]
 NI, ND = 24, 16            # record sizes, as GK_NI, GK_ND in gears_kernel.h
-ABI_VERSION = 2
+ABI_VERSION = 4
 
 # element and signal kinds (gears_kernel.h)
 UNBALANCE, BILINEAR, QUADLOSS, MOTOR, MOTOR_REACTION, GYRO, GEAR = 1, 2, 3, 4, 5, 6, 7
@@ -76,6 +76,8 @@ class GkSpec(ctypes.Structure):
                 ("m_val", ctypes.c_void_p),
                 ("ck_ptr", ctypes.c_void_p), ("ck_col", ctypes.c_void_p),
                 ("c_val", ctypes.c_void_p), ("k_val", ctypes.c_void_p),
+                ("rs_ptr", ctypes.c_void_p), ("rs_col", ctypes.c_void_p),
+                ("rsc_val", ctypes.c_void_p), ("rsk_val", ctypes.c_void_p),
                 ("n_groups", ctypes.c_int32), ("group", ctypes.c_void_p),
                 ("n_rows", ctypes.c_int32), ("row_ptr", ctypes.c_void_p),
                 ("row_idx", ctypes.c_void_p), ("row_val", ctypes.c_void_p),
@@ -100,7 +102,12 @@ class GkSpec(ctypes.Structure):
                 ("bm_val", ctypes.c_void_p),
                 ("n_perm", ctypes.c_int32), ("perm_i", ctypes.c_void_p),
                 ("perm_d", ctypes.c_void_p),
-                ("cache_limit", ctypes.c_int32)]
+                ("cache_limit", ctypes.c_int32),
+                ("exact", ctypes.c_int32),
+                ("dense_m", ctypes.c_void_p), ("dense_c", ctypes.c_void_p),
+                ("dense_k", ctypes.c_void_p), ("dense_am", ctypes.c_void_p),
+                ("dense_ac", ctypes.c_void_p), ("dense_ak", ctypes.c_void_p),
+                ("dense_rows", ctypes.c_void_p)]
 
 
 class GkStatus(ctypes.Structure):
@@ -181,8 +188,9 @@ class _Builder:
     def __init__(self, n: int):
         self.n = n
         self.row_ptr, self.row_idx, self.row_val = [0], [], []
-        self.ipool: list[int] = []
-        self.dpool: list[float] = []
+        self.ipool: list[np.ndarray] = []
+        self.dpool: list[np.ndarray] = []
+        self._ni = self._nd = 0
 
     def row(self, w) -> int:
         w = np.asarray(w, float).ravel()
@@ -195,14 +203,23 @@ class _Builder:
         return len(self.row_ptr) - 2
 
     def ints(self, values) -> int:
-        off = len(self.ipool)
-        self.ipool.extend(int(x) for x in values)
+        a = np.asarray(values, np.int32).ravel()
+        off, self._ni = self._ni, self._ni + a.size
+        self.ipool.append(a)
         return off
 
     def doubles(self, values) -> int:
-        off = len(self.dpool)
-        self.dpool.extend(float(x) for x in values)
+        a = np.asarray(values, float).ravel()
+        off, self._nd = self._nd, self._nd + a.size
+        self.dpool.append(a)
         return off
+
+    def dense_rows(self) -> np.ndarray:
+        out = np.zeros((len(self.row_ptr) - 1, self.n))
+        for r in range(len(self.row_ptr) - 1):
+            a, b = self.row_ptr[r], self.row_ptr[r + 1]
+            out[r, self.row_idx[a:b]] = self.row_val[a:b]
+        return out
 
 
 def _record(ints=(), doubles=()):
@@ -291,7 +308,7 @@ def _is(obj, module: str, name: str) -> bool:
     return t.__name__ == name and t.__module__ == module
 
 
-def _element_record(e, b: _Builder, who: str):
+def _element_record(e, b: _Builder, who: str, exact: bool = False):
     if type(e) is GearImpact:
         pair = e.pair
         pi, pd = _pitch(pair.error_p, b, f"gear {e.name}")
@@ -318,8 +335,9 @@ def _element_record(e, b: _Builder, who: str):
         speed = np.asarray(e.speed_dofs, int).ravel()
         if speed.size == 0:
             raise NativeUnsupported(f"{e.name}: no speed DOFs")
+        dense = b.doubles(np.asarray(e.G, float)) if exact else 0
         return _record([GYRO, b.ints(ptr), b.ints(col), b.doubles(val), b.ints(speed),
-                        speed.size])
+                        speed.size, dense])
     if _is(e, "coupling.modal_housing", "MotorReaction"):
         return _motor_record(b, e.motor, e.w, MOTOR_REACTION, b.row(e.u))
     raise NativeUnsupported(f"{who}: element {getattr(e, 'name', '')!r} of type "
@@ -370,7 +388,9 @@ def _split_base(model, dt: float, beta: float, gamma: float, force: bool = False
     """The Woodbury split of K_eff = K + cC C + cM M: a base (every linear term but the
     bearings that sit in a housing seat) and the housed bearings' rank-one terms
     (u, w, k, c). Returns (base pattern mask, K_b, C_b, M, terms) or None when the base
-    would not be cheaper than the dense matrix (unless ``force``)."""
+    would not be cheaper than the dense matrix (unless ``force``). K_b and C_b are exact
+    (what is left of the housed bearings' entries is cancellation residue, set to zero):
+    the residual uses them; the factorization uses them on the pattern ``keep``."""
     lay = model.layout
     K_b = np.array(model.K, float)
     C_b = np.array(model.C, float)
@@ -441,10 +461,15 @@ class Plan:
 
 def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, probes=(),
             rtol: float = 1e-8, max_iterations: int = 30, beta: float = 0.25,
-            gamma: float = 0.5, dt: Optional[float] = None, solver: str = "auto") -> Plan:
+            gamma: float = 0.5, dt: Optional[float] = None, solver: str = "auto",
+            exact: bool = False) -> Plan:
     """Serialise ``model`` for the kernel, or raise :class:`NativeUnsupported` naming what
     the kernel does not implement. ``probes`` are the Recorder's (name, row, quantity);
-    ``dt`` [s] (the nominal step) only helps choose the solver."""
+    ``dt`` [s] (the nominal step) only helps choose the solver.
+
+    ``exact``: evaluate with numpy's own arithmetic (BLAS ddot and dgemv on dense rows and
+    matrices, the dense LU per state), so that the run is bit for bit the Python engine's
+    on this machine and BLAS; slower (O(n^2) per iteration), for verification."""
     if scheme != "newmark":
         raise NativeUnsupported(f"scheme {scheme!r} is Python-only (the native kernel runs "
                                 "'newmark')")
@@ -463,7 +488,7 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
     nl_i, nl_d = [], []
     index = {}
     for k, e in enumerate(model.nonlinear):
-        i, d = _element_record(e, b, f"nonlinear element {k}")
+        i, d = _element_record(e, b, f"nonlinear element {k}", exact)
         nl_i.append(i)
         nl_d.append(d)
         index[id(e)] = k
@@ -515,14 +540,19 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
     m_ptr, m_col, m_val = _csr(M)
     ck_ptr, ck_col, c_val, k_val = _csr_union([C, K])
     arrays = dict(m_ptr=m_ptr, m_col=m_col, m_val=m_val, ck_ptr=ck_ptr, ck_col=ck_col,
-                  c_val=c_val, k_val=k_val, group=_groups(model.dof_names))
+                  c_val=c_val, k_val=k_val, rs_ptr=ck_ptr, rs_col=ck_col, rsc_val=c_val,
+                  rsk_val=k_val, group=_groups(model.dof_names))
     chosen, n_perm = "dense", 0
     split = None
-    if solver in ("auto", "woodbury"):
+    if exact and solver == "woodbury":
+        raise ValueError("the exact mode uses the dense solver")
+    if solver in ("auto", "woodbury") and not exact:
         split = _split_base(model, dt or 1e-5, beta, gamma, force=solver == "woodbury")
     if split is not None:
         keep, K_b, C_b, M_b, terms = split
         b_ptr, b_col, bk, bc, bm = _csr_union([K_b, C_b, M_b], keep)
+        rs_ptr, rs_col, rsc, rsk = _csr_union([C_b, K_b])
+        arrays.update(rs_ptr=rs_ptr, rs_col=rs_col, rsc_val=rsc, rsk_val=rsk)
         perm_i = np.array([[b.row(u), b.row(w)] for u, w, _, _ in terms], np.int32).reshape(-1, 2)
         perm_d = np.array([[k, c] for _, _, k, c in terms], float).reshape(-1, 2)
         arrays.update(b_ptr=b_ptr, b_col=b_col, bk_val=bk, bc_val=bc, bm_val=bm,
@@ -531,12 +561,17 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
     arrays.update(row_ptr=np.asarray(b.row_ptr, np.int32),
                   row_idx=np.asarray(b.row_idx, np.int32),
                   row_val=np.asarray(b.row_val, float),
-                  ipool=np.asarray(b.ipool or [0], np.int32),
-                  dpool=np.asarray(b.dpool or [0.0], float),
+                  ipool=np.concatenate(b.ipool + [np.zeros(1, np.int32)]),
+                  dpool=np.concatenate(b.dpool + [np.zeros(1)]),
                   nl_i=np.asarray(nl_i or [np.zeros(NI, np.int32)], np.int32),
                   nl_d=np.asarray(nl_d or [np.zeros(ND)], float),
                   sig_i=np.asarray([s[0] for s in sig], np.int32),
                   sig_d=np.asarray([s[1] for s in sig], float))
+    if exact:
+        arrays.update(dense_m=np.ascontiguousarray(M), dense_c=np.ascontiguousarray(C),
+                      dense_k=np.ascontiguousarray(K), dense_am=np.abs(M), dense_ac=np.abs(C),
+                      dense_ak=np.abs(K), dense_rows=b.dense_rows())
+        chosen = "exact"
     return Plan(model, arrays, names, len(nl_i), len(sig), chosen, n_perm, beta, gamma, rtol,
                 max_iterations)
 
@@ -592,6 +627,8 @@ def _run(plan: Plan, t_end, dt, max_halvings, sample_interval, state_interval, q
                   m_ptr=_ptr(A["m_ptr"]), m_col=_ptr(A["m_col"]), m_val=_ptr(A["m_val"]),
                   ck_ptr=_ptr(A["ck_ptr"]), ck_col=_ptr(A["ck_col"]),
                   c_val=_ptr(A["c_val"]), k_val=_ptr(A["k_val"]),
+                  rs_ptr=_ptr(A["rs_ptr"]), rs_col=_ptr(A["rs_col"]),
+                  rsc_val=_ptr(A["rsc_val"]), rsk_val=_ptr(A["rsk_val"]),
                   n_groups=int(A["group"].max()) + 1, group=_ptr(A["group"]),
                   n_rows=len(A["row_ptr"]) - 1, row_ptr=_ptr(A["row_ptr"]),
                   row_idx=_ptr(A["row_idx"]), row_val=_ptr(A["row_val"]),
@@ -612,7 +649,11 @@ def _run(plan: Plan, t_end, dt, max_halvings, sample_interval, state_interval, q
                   bk_val=_ptr(A.get("bk_val")), bc_val=_ptr(A.get("bc_val")),
                   bm_val=_ptr(A.get("bm_val")), n_perm=plan.n_perm,
                   perm_i=_ptr(A.get("perm_i")), perm_d=_ptr(A.get("perm_d")),
-                  cache_limit=256)
+                  cache_limit=256, exact=int(plan.solver == "exact"),
+                  dense_m=_ptr(A.get("dense_m")), dense_c=_ptr(A.get("dense_c")),
+                  dense_k=_ptr(A.get("dense_k")), dense_am=_ptr(A.get("dense_am")),
+                  dense_ac=_ptr(A.get("dense_ac")), dense_ak=_ptr(A.get("dense_ak")),
+                  dense_rows=_ptr(A.get("dense_rows")))
     err = ctypes.create_string_buffer(512)
     handle = lib.gk_create(ctypes.byref(spec), err, len(err))
     if not handle:

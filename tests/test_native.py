@@ -2,10 +2,26 @@
 
 Reference: the Python engine (rotor.integrators.integrate with NewmarkStepper and
 coupling.results.Recorder), run on the same scenes. Tolerance: every recorded signal
-within 1e-9 of its peak (the engines sum their matrix-vector products in different
-orders, so they agree to round-off, not bit for bit; observed about 1e-11 through the
-grinder's first impacts), identical time grids, step, iteration, halving and
-factorization counts, and the same failure message word for word for a run that stops.
+within 1e-9 of its peak, identical time grids, step, iteration, halving and factorization
+counts, and the same failure message word for word for a run that stops.
+
+Two native modes are checked. ``native`` (sparse products, the Woodbury solver) sums in
+another order than numpy's BLAS, so it agrees to round-off (observed about 1e-11 of the
+peaks through the grinder's first impacts). ``native-exact`` evaluates with numpy's own
+arithmetic (BLAS ddot / dgemv on the dense arrays, the dense LU): its states, iteration
+counts and energy audit must be the Python run's bit for bit, which checks that the kernel
+transcribes every operation of the reference.
+
+A finding these tests rest on: the reference's convergence test can be decided by
+round-off. A residual entry that is pure cancellation noise is floored by
+NewmarkStepper._roundoff (64 eps times the linear terms' sizes), and such noise sits
+within 1 % of that floor at a few steps per thousand (the nonlinear forces' own round-off
+is not in the floor). Where that entry alone decides the Abaqus-style correction test, any
+other summation order (another BLAS, another CPU, the native fast mode) takes one
+iteration more or less at that step (jeffcott at t = 39.4 ms with an earlier ordering of
+the kernel's sums: 3 against 4). The motion changes by the last correction only (1e-14
+relative); the recorded ``iterations`` differs by one. The fast mode's windows below are
+free of such steps; ``native-exact`` cannot have them.
 
 The kernel is the one in build/ (./gears builds it); when it is missing the test builds
 it in a temporary folder with CMake, and skips only when there is no compiler.
@@ -61,17 +77,21 @@ def short(scene, t_end, **solver):
                                                                   **solver))
 
 
-def both(scene, modes=None):
+ENGINES = ["native", "native-exact"]
+
+
+def both(scene, modes=None, engine="native"):
     messages = []
     py, py_stats = simulate(scene, modes=modes, engine="python")
-    nat, nat_stats = simulate(scene, modes=modes, engine="native", say=messages.append)
-    assert messages == [] and nat.meta["engine"] == "native", messages
+    nat, nat_stats = simulate(scene, modes=modes, engine=engine, say=messages.append)
+    assert messages == [] and nat.meta["engine"] == engine, messages
     assert py.meta["engine"] == "python"
     return (py, py_stats), (nat, nat_stats)
 
 
 def assert_same_run(py, py_stats, nat, nat_stats):
-    """Every recorded signal within RTOL of its peak; the same grid and counts."""
+    """Every recorded signal within RTOL of its peak; the same grid and counts; for the
+    exact mode, the states and the energy audit bit for bit."""
     assert list(nat.signals) == list(py.signals)
     assert np.array_equal(nat.t, py.t)
     for name, ref in py.signals.items():
@@ -87,6 +107,13 @@ def assert_same_run(py, py_stats, nat, nat_stats):
                 "status", "message"):
         assert getattr(nat_stats, key) == getattr(py_stats, key), key
     assert nat_stats.t_end == py_stats.t_end
+    if nat.meta["engine"] == "native-exact":
+        assert np.array_equal(nat.states["q"], py.states["q"])
+        for name, ref in py.signals.items():
+            if not name.startswith("housing_"):      # phi @ a[idx]: numpy's batched matmul
+                assert np.array_equal(nat.signals[name], ref), name
+        assert nat_stats.energy_residual_max_J == py_stats.energy_residual_max_J
+        assert nat_stats.energy_scale_J == py_stats.energy_scale_J
     scale = py_stats.energy_scale_J
     assert abs(nat_stats.energy_scale_J - scale) <= RTOL * scale
     assert abs(nat_stats.energy_residual_max_J - py_stats.energy_residual_max_J) <= RTOL * scale
@@ -103,26 +130,29 @@ def assert_same_run(py, py_stats, nat, nat_stats):
             assert np.max(np.abs(q_nat[:, cols] - q_py[:, cols])) <= RTOL * peak + 1e-300, k
 
 
-def test_gear_pair_start_up_through_impacts_matches_python():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_gear_pair_start_up_through_impacts_matches_python(engine):
     """gear-pair (torsion only, motor, fan and brush losses), 60 ms from rest: both flanks
     hit (forward and reverse contact states recorded)."""
-    (py, ps), (nat, ns) = both(short(load_scene("gear-pair"), 0.06))
+    (py, ps), (nat, ns) = both(short(load_scene("gear-pair"), 0.06), engine=engine)
     assert_same_run(py, ps, nat, ns)
     state = py.signals["mesh_contact_state"]
     assert np.any(state > 0) and np.any(state < 0)
 
 
-def test_grinder_rigid_first_impacts_match_python():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_grinder_rigid_first_impacts_match_python(engine):
     """grinder-rigid (bevel pair with the paper's pitch errors, bilinear rear bearing,
     four bearings, losses, pulsating motor), 20 ms from rest, through the first impacts."""
-    (py, ps), (nat, ns) = both(short(load_scene("grinder-rigid"), 0.02))
+    (py, ps), (nat, ns) = both(short(load_scene("grinder-rigid"), 0.02), engine=engine)
     assert_same_run(py, ps, nat, ns)
     assert np.max(np.abs(py.signals["bevel_impact_force_N"])) > 10.0
     assert ps.factorizations >= 2          # more than one contact state met
 
 
+@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("residual", [False, True], ids=["modes", "modes+residual"])
-def test_coupled_grinder_on_synthetic_housing_matches_python(residual):
+def test_coupled_grinder_on_synthetic_housing_matches_python(residual, engine):
     """The grinder scene (condensed coupling, motor reaction, 20 Hz suspension) on a 3 kg
     block housing with one elastic mode (tests/test_coupled.py), 20 ms; with a residual
     flexibility the seats get massless static-correction DOFs."""
@@ -131,20 +161,22 @@ def test_coupled_grinder_on_synthetic_housing_matches_python(residual):
         n = 3 * len(modes.seat_names)
         modes = dataclasses.replace(modes, residual_flexibility_m_per_N=2e-8 * np.eye(n))
     scene = short(scene, 0.02)
-    (py, ps), (nat, ns) = both(scene, modes)
+    (py, ps), (nat, ns) = both(scene, modes, engine)
     assert_same_run(py, ps, nat, ns)
     assert "housing_accelerometer_accel_y_m_per_s2" in nat.signals
     if residual:
         assert any(".res" in n for n in nat.layout["dof_names"])
 
 
-def test_jeffcott_gyroscopic_unbalance_matches_python():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_jeffcott_gyroscopic_unbalance_matches_python(engine):
     """jeffcott: gyroscopic terms at the current speed and a rotating unbalance, 0.1 s."""
-    (py, ps), (nat, ns) = both(short(load_scene("jeffcott"), 0.1))
+    (py, ps), (nat, ns) = both(short(load_scene("jeffcott"), 0.1), engine=engine)
     assert_same_run(py, ps, nat, ns)
 
 
-def test_pitch_error_tables_damped_contact_and_motor_table_match_python():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_pitch_error_tables_damped_contact_and_motor_table_match_python(engine):
     """gear-pair variants: per-tooth pitch-error tables and sinusoids, contact damping
     (the no-pull clamp acts while the damped flanks separate), a motor torque table with
     a switch-on time; 60 ms each."""
@@ -162,7 +194,7 @@ def test_pitch_error_tables_damped_contact_and_motor_table_match_python():
     for pe, c, m in ((table, 30.0, base.motor), (sine, 0.0, motor)):
         gear = dataclasses.replace(g, pitch_error=pe, contact_damping_N_s_per_m=c)
         scene = short(dataclasses.replace(base, gears=(gear,), motor=m), 0.06)
-        (py, ps), (nat, ns) = both(scene)
+        (py, ps), (nat, ns) = both(scene, engine=engine)
         assert_same_run(py, ps, nat, ns)
         if c:
             assert np.any(py.signals["mesh_damping_force_N"] != 0.0)
@@ -175,23 +207,25 @@ def _failing(scene, modes=None, engine="python"):
     return str(info.value), result, stats
 
 
+@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("halvings", [2, 0])
-def test_a_diverging_run_stops_with_the_same_message_and_partial_results(halvings):
+def test_a_diverging_run_stops_with_the_same_message_and_partial_results(halvings, engine):
     """gear-pair with one Newton iteration allowed per step: the first impact cannot
     converge, the step is halved ``halvings`` times and the run stops. Both engines stop
     at the same step with the same message (halvings = 0: 'halving is off'), and the
     partial results agree and are finite."""
     scene = short(load_scene("gear-pair"), 0.06, max_iterations=1, max_halvings=halvings)
     msg_py, py, ps = _failing(scene)
-    msg_nat, nat, ns = _failing(scene, engine="native")
+    msg_nat, nat, ns = _failing(scene, engine=engine)
     assert msg_nat == msg_py
     assert "did not converge" in msg_py
     assert ("halving is off" in msg_py) == (halvings == 0)
-    assert nat.meta["engine"] == "native" and ns.status == "failed"
+    assert nat.meta["engine"] == engine and ns.status == "failed"
     assert_same_run(py, ps, nat, ns)
 
 
-def test_an_unstable_run_stops_at_the_same_step_with_the_same_energy_message():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_an_unstable_run_stops_at_the_same_step_with_the_same_energy_message(engine):
     """gear-pair with a 1e11 N/m contact at dt = 10 us: the stiff impacts are stepped over
     and the scheme makes energy; after 407 steps the energy exceeds twice its budget and
     both engines stop there with the same message (the energy and its ratio to the budget
@@ -200,7 +234,7 @@ def test_an_unstable_run_stops_at_the_same_step_with_the_same_energy_message():
     gear = dataclasses.replace(base.gears[0], contact_stiffness_N_per_m=1e11)
     scene = short(dataclasses.replace(base, gears=(gear,)), 0.02)
     msg_py, py, ps = _failing(scene)
-    msg_nat, nat, ns = _failing(scene, engine="native")
+    msg_nat, nat, ns = _failing(scene, engine=engine)
     assert "numerically unstable" in msg_py and ps.steps > 100
     assert msg_nat == msg_py
     assert_same_run(py, ps, nat, ns)

@@ -24,6 +24,7 @@
 #include "gears_kernel.h"
 
 #include <algorithm>
+#include <climits>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -38,6 +39,10 @@ void dgetrf_(const int *m, const int *n, double *a, const int *lda, int *ipiv, i
 void dgetrs_(const char *trans, const int *n, const int *nrhs, const double *a,
              const int *lda, const int *ipiv, double *b, const int *ldb, int *info,
              size_t trans_len);
+double ddot_(const int *n, const double *x, const int *incx, const double *y, const int *incy);
+void dgemv_(const char *trans, const int *m, const int *n, const double *alpha, const double *a,
+            const int *lda, const double *x, const int *incx, const double *beta, double *y,
+            const int *incy, size_t trans_len);
 }
 
 namespace {
@@ -46,6 +51,40 @@ constexpr double TWO_PI = 2.0 * M_PI;
 constexpr double EPS = 2.220446049250313e-16;
 
 using Vec = std::vector<double>;
+
+// numpy's own arithmetic, for the exact mode: a 1-D @ 1-D product is BLAS ddot, a C-ordered
+// (n, n) @ (n,) product is dgemv('T') on the row-major array (what numpy's matmul calls).
+inline double blas_dot(int n, const double *x, const double *y) {
+  const int one = 1;
+  return ddot_(&n, x, &one, y, &one);
+}
+inline void blas_mv(int n, const double *A, const double *x, double *y) {
+  const int one = 1;
+  const double a = 1.0, b = 0.0;
+  dgemv_("T", &n, &n, &a, A, &n, x, &one, &b, y, &one, 1);
+}
+
+// numpy's pairwise summation (np.add.reduce of a contiguous float64 array), for np.mean.
+double np_pairwise_sum(const double *a, int64_t n) {
+  if (n < 8) {
+    double r = 0.0;
+    for (int64_t i = 0; i < n; ++i) r += a[i];
+    return r;
+  }
+  if (n <= 128) {
+    double r[8];
+    for (int j = 0; j < 8; ++j) r[j] = a[j];
+    int64_t i = 8;
+    for (; i < n - (n % 8); i += 8)
+      for (int j = 0; j < 8; ++j) r[j] += a[i + j];
+    double res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+    for (; i < n; ++i) res += a[i];
+    return res;
+  }
+  int64_t n2 = n / 2;
+  n2 -= n2 % 8;
+  return np_pairwise_sum(a, n2) + np_pairwise_sum(a + n2, n - n2);
+}
 
 double now_s() {
   using clock = std::chrono::steady_clock;
@@ -67,13 +106,117 @@ struct Row {
   const int32_t *idx = nullptr;
   const double *val = nullptr;
   int32_t n = 0;
+  // runs of consecutive indices of 8 or more entries (the housing's modal columns of a
+  // seat row): [begin, end) pairs into idx/val; the rest is summed entry by entry
+  const int32_t *runs = nullptr;
+  int32_t n_runs = 0;
+  // exact mode: the whole row (length n_dense) and BLAS ddot, as numpy's ``w @ x``
+  const double *dense = nullptr;
+  int32_t n_dense = 0;
   double dot(const double *x) const {
+    if (dense) return blas_dot(n_dense, dense, x);
+    if (n_runs == 0) {
+      double s = 0.0;
+      for (int32_t k = 0; k < n; ++k) s += val[k] * x[idx[k]];
+      return s;
+    }
     double s = 0.0;
-    for (int32_t k = 0; k < n; ++k) s += val[k] * x[idx[k]];
+    int32_t k = 0;
+    for (int32_t r = 0; r < n_runs; ++r) {
+      const int32_t b = runs[2 * r], e = runs[2 * r + 1];
+      for (; k < b; ++k) s += val[k] * x[idx[k]];
+      const double *v = val + b, *xx = x + idx[b];
+      const int32_t len = e - b;
+      double t = 0.0;
+#pragma omp simd reduction(+ : t)
+      for (int32_t j = 0; j < len; ++j) t += v[j] * xx[j];
+      s += t;
+      k = e;
+    }
+    for (; k < n; ++k) s += val[k] * x[idx[k]];
     return s;
   }
   void axpy(double a, double *y) const {   // y += a * row
     for (int32_t k = 0; k < n; ++k) y[idx[k]] += a * val[k];
+  }
+  // y1 += a * row, y2 += b * row
+  void axpy2(double a, double *y1, double b, double *y2) const {
+    int32_t k = 0;
+    for (int32_t r = 0; r < n_runs; ++r) {
+      const int32_t rb = runs[2 * r], re = runs[2 * r + 1];
+      for (; k < rb; ++k) { y1[idx[k]] += a * val[k]; y2[idx[k]] += b * val[k]; }
+      double *z1 = y1 + idx[rb], *z2 = y2 + idx[rb];
+      const double *v = val + rb;
+      const int32_t len = re - rb;
+#pragma omp simd
+      for (int32_t j = 0; j < len; ++j) { z1[j] += a * v[j]; z2[j] += b * v[j]; }
+      k = re;
+    }
+    for (; k < n; ++k) { y1[idx[k]] += a * val[k]; y2[idx[k]] += b * val[k]; }
+  }
+};
+
+// M, C, K (or their residual parts) on the union of their patterns, one pass for M a,
+// C v, K q: three independent sums per row. Runs of 8 or more consecutive columns (the
+// housing's block of a dense coupling) are summed as vectors.
+struct Csr3 {
+  int n = 0;
+  std::vector<int32_t> ptr, col, runs_ptr, runs;
+  Vec m, c, k;
+  void build(int n_, const int32_t *mp, const int32_t *mc, const double *mv,
+             const int32_t *rp, const int32_t *rc, const double *cv, const double *kv) {
+    n = n_;
+    ptr.assign(1, 0);
+    runs_ptr.assign(1, 0);
+    col.clear(); m.clear(); c.clear(); k.clear(); runs.clear();
+    for (int i = 0; i < n; ++i) {
+      int32_t a = mp[i], b = rp[i];
+      while (a < mp[i + 1] || b < rp[i + 1]) {
+        int32_t ja = a < mp[i + 1] ? mc[a] : INT32_MAX, jb = b < rp[i + 1] ? rc[b] : INT32_MAX;
+        int32_t j = std::min(ja, jb);
+        col.push_back(j);
+        m.push_back(ja == j ? mv[a++] : 0.0);
+        if (jb == j) { c.push_back(cv[b]); k.push_back(kv[b]); ++b; }
+        else { c.push_back(0.0); k.push_back(0.0); }
+      }
+      int32_t p1 = (int32_t)col.size();
+      for (int32_t p = ptr.back(); p < p1;) {
+        int32_t e = p + 1;
+        while (e < p1 && col[e] == col[e - 1] + 1) ++e;
+        if (e - p >= 8) { runs.push_back(p); runs.push_back(e); }
+        p = e;
+      }
+      ptr.push_back(p1);
+      runs_ptr.push_back((int32_t)runs.size() / 2);
+    }
+  }
+  void mul(const double *a, const double *v, const double *q, double *Ma, double *Cv,
+           double *Kq) const {
+    for (int i = 0; i < n; ++i) {
+      double sm = 0.0, sc = 0.0, sk = 0.0;
+      int32_t p = ptr[i];
+      for (int32_t r = runs_ptr[i]; r < runs_ptr[i + 1]; ++r) {
+        const int32_t rb = runs[2 * r], re = runs[2 * r + 1];
+        for (; p < rb; ++p) {
+          const int32_t j = col[p];
+          sm += m[p] * a[j]; sc += c[p] * v[j]; sk += k[p] * q[j];
+        }
+        const int32_t j0 = col[rb], len = re - rb;
+        const double *mm = &m[rb], *cc = &c[rb], *kk = &k[rb];
+        double tm = 0.0, tc = 0.0, tk = 0.0;
+#pragma omp simd reduction(+ : tm, tc, tk)
+        for (int32_t t = 0; t < len; ++t) {
+          tm += mm[t] * a[j0 + t]; tc += cc[t] * v[j0 + t]; tk += kk[t] * q[j0 + t];
+        }
+        sm += tm; sc += tc; sk += tk;
+        p = re;
+      }
+      for (; p < ptr[i + 1]; ++p) {
+        const int32_t j = col[p];
+        sm += m[p] * a[j]; sc += c[p] * v[j]; sk += k[p] * q[j];
+      }
+      Ma[i] = sm; Cv[i] = sc; Kq[i] = sk;
+    }
   }
 };
 
@@ -177,6 +320,7 @@ struct Element {
   const double *g_val = nullptr;
   const int32_t *speed = nullptr;
   int32_t n_speed = 0;
+  const double *g_dense = nullptr;   // exact mode
   bool has_a = false;
   int32_t state_bits = 0;   // how many discrete-state bits it owns
   int32_t state_off = 0;    // where they are in the state key
@@ -192,12 +336,51 @@ struct SigOp {
 struct Csr {
   int32_t n = 0;
   const int32_t *ptr = nullptr, *col = nullptr;
+  // The same rows as runs of consecutive columns (the housing's block and the rotor's
+  // band are such runs), so that the inner products vectorize without gathers.
+  std::vector<int32_t> row_seg, seg_col, seg_len, seg_off;
+  void segments() {
+    row_seg.assign(n + 1, 0);
+    seg_col.clear(); seg_len.clear(); seg_off.clear();
+    for (int i = 0; i < n; ++i) {
+      for (int32_t p = ptr[i]; p < ptr[i + 1];) {
+        int32_t q = p + 1;
+        while (q < ptr[i + 1] && col[q] == col[q - 1] + 1) ++q;
+        seg_col.push_back(col[p]);
+        seg_len.push_back(q - p);
+        seg_off.push_back(p);
+        p = q;
+      }
+      row_seg[i + 1] = (int32_t)seg_col.size();
+    }
+  }
+  // y = A x (values val on this pattern)
+  void mul(const double *val, const double *x, double *y) const {
+    for (int i = 0; i < n; ++i) {
+      double s = 0.0;
+      for (int32_t g = row_seg[i]; g < row_seg[i + 1]; ++g) {
+        const double *a = val + seg_off[g], *xx = x + seg_col[g];
+        const int32_t len = seg_len[g];
+        if (len < 8) {
+          for (int32_t k = 0; k < len; ++k) s += a[k] * xx[k];
+        } else {
+#pragma omp simd reduction(+ : s)
+          for (int32_t k = 0; k < len; ++k) s += a[k] * xx[k];
+        }
+      }
+      y[i] = s;
+    }
+  }
 };
 
 struct State {
   double t = 0.0;
   Vec q, v, a, fn;
-  void resize(int n) { q.assign(n, 0.0); v.assign(n, 0.0); a.assign(n, 0.0); fn.assign(n, 0.0); }
+  Vec Cv, Kq;        // C v and K q, kept from the step's last residual for the audit
+  void resize(int n) {
+    q.assign(n, 0.0); v.assign(n, 0.0); a.assign(n, 0.0); fn.assign(n, 0.0);
+    Cv.assign(n, 0.0); Kq.assign(n, 0.0);
+  }
 };
 
 // ---------------------------------------------------------------- envelope LU (no pivoting)
@@ -347,7 +530,8 @@ struct Factor {
 struct Run {
   gk_spec sp;
   int n = 0;
-  Csr M, CK, B;
+  Csr M, CK, B, RS;
+  Csr3 MCK;     // M and the residual's C, K on one pattern
   std::vector<Element> nl;
   std::vector<SigOp> sig;
   std::vector<Slot> slots;          // Woodbury candidates: permanent terms, then tangent slots
@@ -379,18 +563,41 @@ struct Run {
   int32_t dense_fallbacks = 0;
 
   // scratch
-  Vec delta, corr, q1, v1, a1, fc, fn, r, ro, scale, acc, qs, absv, tmp, tmp2;
+  Vec delta, corr, q1, v1, a1, fc, fn, r, ro, scale, acc, qs, absv, tmp, tmp2, Cv_it, Kq_it, Ma_it,
+      dense_tmp;
+  std::vector<std::vector<int32_t>> group_rows;
   std::vector<uint8_t> bits;
   std::vector<double> g_res, g_scale, g_corr, g_delta;
   // step failure details
   int why_kind = 0;
   double why_t1 = 0.0, why_dt = 0.0;
 
-  Row row(int32_t r) const {
+  std::vector<std::vector<int32_t>> row_runs;   // per row id, see Row::runs
+
+  Row row(int32_t r) {
     Row x;
     x.idx = sp.row_idx + sp.row_ptr[r];
     x.val = sp.row_val + sp.row_ptr[r];
     x.n = sp.row_ptr[r + 1] - sp.row_ptr[r];
+    if (row_runs.size() != (size_t)sp.n_rows) row_runs.assign(sp.n_rows, {});
+    std::vector<int32_t> &runs = row_runs[r];
+    if (runs.empty()) {
+      for (int32_t k = 0; k < x.n;) {
+        int32_t e = k + 1;
+        while (e < x.n && x.idx[e] == x.idx[e - 1] + 1) ++e;
+        if (e - k >= 8) { runs.push_back(k); runs.push_back(e); }
+        k = e;
+      }
+      if (runs.empty()) runs.push_back(-1);   // computed: none
+    }
+    if (runs[0] >= 0) {
+      x.runs = runs.data();
+      x.n_runs = (int32_t)runs.size() / 2;
+    }
+    if (sp.exact) {
+      x.dense = sp.dense_rows + (size_t)r * n;
+      x.n_dense = n;
+    }
     return x;
   }
 
@@ -446,9 +653,15 @@ struct Run {
           break;
         }
         case GK_GYRO: {
-          double s = 0.0;
-          for (int32_t k = 0; k < e.n_speed; ++k) s += v[e.speed[k]];
-          double omega = s / (double)e.n_speed;
+          // omega = v[speed_dofs].mean(); f_n -= omega * (G @ v)
+          double *vs = tmp.data();
+          for (int32_t k = 0; k < e.n_speed; ++k) vs[k] = v[e.speed[k]];
+          double omega = np_pairwise_sum(vs, e.n_speed) / (double)e.n_speed;
+          if (sp.exact) {
+            blas_mv(n, e.g_dense, v, tmp.data());
+            for (int i = 0; i < n; ++i) f_n[i] -= omega * tmp[i];
+            break;
+          }
           for (int i = 0; i < n; ++i) {
             int32_t p0 = e.g_ptr[i], p1 = e.g_ptr[i + 1];
             if (p0 == p1) continue;
@@ -496,6 +709,7 @@ struct Run {
         grad[kk] = plain ? pen[kk] : pen[kk] + sign * (sp_ * wtp[kk] + sg * wtg[kk]);
         gv += grad[kk] * v[u.idx[kk]];
       }
+      if (sp.exact) gv = dense_grad_dot(u, grad, v);
       double spring = k * dpen;
       double total = std::max(spring + c * gv, 0.0);
       for (size_t kk = 0; kk < m; ++kk) {
@@ -506,13 +720,23 @@ struct Run {
     }
   }
 
-  double potential(const double *q) {
-    // 0.5 q K q + the nonlinear potentials (RotorModel.potential)
+  // exact mode: grad @ v over the whole row, as numpy does
+  double dense_grad_dot(const Union &u, const double *grad, const double *v) {
+    double *g = dense_tmp.data();
+    std::fill(g, g + n, 0.0);
+    for (size_t kk = 0; kk < u.idx.size(); ++kk) g[u.idx[kk]] = grad[kk];
+    return blas_dot(n, g, v);
+  }
+
+  // 0.5 q K q + the nonlinear potentials (RotorModel.potential); Kq = K q
+  double potential(const double *q, const double *Kq) {
     double s = 0.0;
-    for (int i = 0; i < n; ++i) {
-      double kq = 0.0;
-      for (int32_t p = CK.ptr[i]; p < CK.ptr[i + 1]; ++p) kq += sp.k_val[p] * q[CK.col[p]];
-      s += (0.5 * q[i]) * kq;
+    if (sp.exact) {
+      double *h = dense_tmp.data();
+      for (int i = 0; i < n; ++i) h[i] = 0.5 * q[i];
+      s = blas_dot(n, h, Kq);
+    } else {
+      for (int i = 0; i < n; ++i) s += (0.5 * q[i]) * Kq[i];
     }
     double Vn = 0.0;
     for (const Element &e : nl) {
@@ -536,20 +760,15 @@ struct Run {
 
   double energy(const State &s) {
     double vmv = 0.0;
-    for (int i = 0; i < n; ++i) {
-      double mv = 0.0;
-      for (int32_t p = M.ptr[i]; p < M.ptr[i + 1]; ++p) mv += sp.m_val[p] * s.v[M.col[p]];
-      vmv += (0.5 * s.v[i]) * mv;
+    if (sp.exact) {
+      blas_mv(n, sp.dense_m, s.v.data(), tmp.data());
+      for (int i = 0; i < n; ++i) tmp2[i] = 0.5 * s.v[i];
+      vmv = blas_dot(n, tmp2.data(), tmp.data());
+    } else {
+      M.mul(sp.m_val, s.v.data(), tmp.data());
+      for (int i = 0; i < n; ++i) vmv += (0.5 * s.v[i]) * tmp[i];
     }
-    return vmv + potential(s.q.data());
-  }
-
-  void cv(const double *v, double *out) {
-    for (int i = 0; i < n; ++i) {
-      double x = 0.0;
-      for (int32_t p = CK.ptr[i]; p < CK.ptr[i + 1]; ++p) x += sp.c_val[p] * v[CK.col[p]];
-      out[i] = x;
-    }
+    return vmv + potential(s.q.data(), s.Kq.data());
   }
 
   // ---------------------------------------------------------------------- factors
@@ -734,6 +953,47 @@ struct Run {
     }
   }
 
+  // M a, C v, K q: M on its own pattern; C, K on the residual pattern, which is either the
+  // whole matrices or (solver 1) the base without the housed bearings, whose rank-one
+  // terms are added after (the housing's block is dense only through them).
+  void linear_terms(const double *a, const double *v, const double *q, double *Ma, double *Cv,
+                    double *Kq) {
+    if (sp.exact) {
+      blas_mv(n, sp.dense_m, a, Ma);
+      blas_mv(n, sp.dense_c, v, Cv);
+      blas_mv(n, sp.dense_k, q, Kq);
+      return;
+    }
+    MCK.mul(a, v, q, Ma, Cv, Kq);
+    for (int32_t j = 0; j < n_perm; ++j) {
+      const Slot &t = slots[j];
+      t.u.axpy2(t.k * t.w.dot(q), Kq, t.c * t.w.dot(v), Cv);
+    }
+  }
+
+  // Round-off level of residual entry i (NewmarkStepper._roundoff): 64 eps times the size
+  // of the terms before they cancel, |M| acc + |C| |v1| + |K| (|q0| + |delta|), with the
+  // whole matrices' entries.
+  double roundoff(int i) const {
+    if (sp.exact) return ro[i];
+    double rM = 0.0, rC = 0.0, rK = 0.0;
+    for (int32_t p = M.ptr[i]; p < M.ptr[i + 1]; ++p) rM += absM[p] * acc[M.col[p]];
+    for (int32_t p = CK.ptr[i]; p < CK.ptr[i + 1]; ++p) {
+      rC += absC[p] * absv[CK.col[p]];
+      rK += absK[p] * qs[CK.col[p]];
+    }
+    return 64 * EPS * (rM + rC + rK);
+  }
+
+  // Whether an entry of group gi above ``level`` stays above its round-off level.
+  bool above_roundoff(int gi, double level) const {
+    for (int32_t i : group_rows[gi]) {
+      const double ar = std::fabs(r[i]);
+      if (ar > level && ar > roundoff(i)) return true;
+    }
+    return false;
+  }
+
   // ------------------------------------------------------------------- one step
   // Newmark's step from s0 over dt into s1; returns 0 (converged, *iters set), 1
   // (non-finite unbalanced force) or 2 (no convergence).
@@ -744,7 +1004,6 @@ struct Run {
     const double c_a = 0.5 / b - 1.0;
     const double half_dt2 = 0.5 * dt * dt;
     const double acc_a = 0.5 / b;
-    const double ro_factor = 64 * EPS;
     const double *q0 = s0.q.data(), *v0 = s0.v.data(), *a0 = s0.a.data();
     for (int i = 0; i < n; ++i) delta[i] = dt * v0[i] + half_dt2 * a0[i];
     bool have_corr = false;
@@ -759,34 +1018,27 @@ struct Run {
         absv[i] = std::fabs(v1[i]);
       }
       forces(t1, q1.data(), v1.data(), fc.data(), fn.data(), bits.data());
+      linear_terms(a1.data(), v1.data(), q1.data(), Ma_it.data(), Cv_it.data(), Kq_it.data());
+      if (sp.exact) {
+        // 64 eps (|M| @ acc + |C| @ |v1| + |K| @ q_size), as numpy evaluates it
+        blas_mv(n, sp.dense_am, acc.data(), ro.data());
+        blas_mv(n, sp.dense_ac, absv.data(), tmp.data());
+        blas_mv(n, sp.dense_ak, qs.data(), dense_tmp.data());
+        for (int i = 0; i < n; ++i) ro[i] = 64 * EPS * (ro[i] + tmp[i] + dense_tmp[i]);
+      }
       bool finite = true;
       for (int gi = 0; gi < G; ++gi) {
         g_res[gi] = 0.0; g_scale[gi] = 0.0; g_corr[gi] = 0.0; g_delta[gi] = 0.0;
       }
       for (int i = 0; i < n; ++i) {
-        double Ma = 0.0, rM = 0.0;
-        for (int32_t p = M.ptr[i]; p < M.ptr[i + 1]; ++p) {
-          int32_t j = M.col[p];
-          Ma += sp.m_val[p] * a1[j];
-          rM += absM[p] * acc[j];
-        }
-        double Cv = 0.0, Kq = 0.0, rC = 0.0, rK = 0.0;
-        for (int32_t p = CK.ptr[i]; p < CK.ptr[i + 1]; ++p) {
-          int32_t j = CK.col[p];
-          Cv += sp.c_val[p] * v1[j];
-          Kq += sp.k_val[p] * q1[j];
-          rC += absC[p] * absv[j];
-          rK += absK[p] * qs[j];
-        }
+        const double Ma = Ma_it[i], Cv = Cv_it[i], Kq = Kq_it[i];
         double ri = fc[i] + fn[i] - Ma - Cv - Kq;
         if (!std::isfinite(ri)) finite = false;
-        double roi = ro_factor * (rM + rC + rK);
         r[i] = ri;
-        double ari = std::fabs(ri) <= roi ? 0.0 : std::fabs(ri);
         double sc = std::max(std::max(std::max(std::fabs(fc[i]), std::fabs(fn[i])),
                                       std::max(std::fabs(Ma), std::fabs(Cv))), std::fabs(Kq));
         int gi = sp.group[i];
-        if (ari > g_res[gi]) g_res[gi] = ari;
+        g_res[gi] = std::max(g_res[gi], std::fabs(ri));     // before the round-off floor
         if (sc > g_scale[gi]) g_scale[gi] = sc;
         if (have_corr) {
           g_corr[gi] = std::max(g_corr[gi], std::fabs(corr[i]));
@@ -797,15 +1049,19 @@ struct Run {
         why_kind = 1; why_t1 = t1; why_dt = dt;
         return 1;
       }
-      // the relative test per DOF group (NewmarkStepper._converged)
+      // The relative test per DOF group (NewmarkStepper._converged). A residual entry at
+      // or below its round-off level counts as zero; that level is computed only for the
+      // entries that could decide the test (above 1e-3 of the tolerance), which gives the
+      // same answer as flooring every entry first.
       bool ok = true;
       for (int gi = 0; gi < G && ok; ++gi) {
         double s = g_scale[gi];
         double fl = std::max(floors[gi], 1e-6 * s);
         double tol = sp.rtol * std::max(s, fl) + 1e-300;
-        double res = g_res[gi];
-        if (res > tol) ok = false;
-        else if (have_corr && res > 1e-3 * tol && g_corr[gi] > sp.rtol * g_delta[gi]) ok = false;
+        if (g_res[gi] > tol && above_roundoff(gi, tol)) ok = false;
+        else if (have_corr && g_corr[gi] > sp.rtol * g_delta[gi] && g_res[gi] > 1e-3 * tol &&
+                 above_roundoff(gi, 1e-3 * tol))
+          ok = false;
       }
       if (ok) {
         for (int gi = 0; gi < G; ++gi) floors[gi] = std::max(floors[gi], 1e-6 * g_scale[gi]);
@@ -814,6 +1070,8 @@ struct Run {
         s1.v = v1;
         s1.a = a1;
         s1.fn = fn;
+        s1.Cv = Cv_it;
+        s1.Kq = Kq_it;
         iters = it;
         return 0;
       }
@@ -877,11 +1135,11 @@ struct Run {
       switch (op.kind) {
         case GK_SIG_TIME: out[col++] = s.t; break;
         case GK_SIG_ITER: out[col++] = (double)iterations; break;
-        case GK_SIG_MEAN_V: {
+        case GK_SIG_MEAN_V: {   // v[idx].mean()
           const int32_t *ix = sp.ipool + op.i[1];
-          double sum = 0.0;
-          for (int32_t k = 0; k < op.i[2]; ++k) sum += v[ix[k]];
-          out[col++] = sum / (double)op.i[2];
+          double *vs = tmp.data();
+          for (int32_t k = 0; k < op.i[2]; ++k) vs[k] = v[ix[k]];
+          out[col++] = np_pairwise_sum(vs, op.i[2]) / (double)op.i[2];
           break;
         }
         case GK_SIG_ROW: {
@@ -942,10 +1200,12 @@ struct Run {
           const double *pen = u.cols[0].data(), *wtp = u.cols[1].data(), *wtg = u.cols[2].data();
           bool plain = sp_ == 0.0 && sg == 0.0;
           double gv = 0.0;
+          double *grad = tmp2.data();
           for (size_t kk = 0; kk < u.idx.size(); ++kk) {
-            double gk = plain ? pen[kk] : pen[kk] + sign * (sp_ * wtp[kk] + sg * wtg[kk]);
-            gv += gk * v[u.idx[kk]];
+            grad[kk] = plain ? pen[kk] : pen[kk] + sign * (sp_ * wtp[kk] + sg * wtg[kk]);
+            gv += grad[kk] * v[u.idx[kk]];
           }
+          if (sp.exact) gv = dense_grad_dot(u, grad, v);
           double spring = k * dpen;
           double total = std::max(spring + c * gv, 0.0);
           tot[i] = total;
@@ -969,12 +1229,19 @@ struct Run {
   // ------------------------------------------------------------------- the loop
   // EnergyAudit.update; returns the mechanical energy E of s1.
   double audit(const State &s0, const State &s1) {
-    cv(s0.v.data(), tmp.data());
-    cv(s1.v.data(), tmp2.data());
     double dW = 0.0;
-    for (int i = 0; i < n; ++i) {
-      double g0 = s0.fn[i] - tmp[i], g1 = s1.fn[i] - tmp2[i];
-      dW += 0.5 * (g0 + g1) * (s1.q[i] - s0.q[i]);
+    if (sp.exact) {
+      for (int i = 0; i < n; ++i) {
+        double g0 = s0.fn[i] - s0.Cv[i], g1 = s1.fn[i] - s1.Cv[i];
+        tmp[i] = 0.5 * (g0 + g1);
+        tmp2[i] = s1.q[i] - s0.q[i];
+      }
+      dW = blas_dot(n, tmp.data(), tmp2.data());
+    } else {
+      for (int i = 0; i < n; ++i) {
+        double g0 = s0.fn[i] - s0.Cv[i], g1 = s1.fn[i] - s1.Cv[i];
+        dW += 0.5 * (g0 + g1) * (s1.q[i] - s0.q[i]);
+      }
     }
     W += dW;
     W_in += std::max(dW, 0.0);
@@ -1063,8 +1330,8 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
   R.sp = *spec;
   const gk_spec &sp = R.sp;
   const int n = R.n = sp.n;
-  R.M = {n, sp.m_ptr, sp.m_col};
-  R.CK = {n, sp.ck_ptr, sp.ck_col};
+  R.M.n = n; R.M.ptr = sp.m_ptr; R.M.col = sp.m_col;
+  R.CK.n = n; R.CK.ptr = sp.ck_ptr; R.CK.col = sp.ck_col;
   R.absM.resize(sp.m_ptr[n]);
   for (int32_t p = 0; p < sp.m_ptr[n]; ++p) R.absM[p] = std::fabs(sp.m_val[p]);
   R.absC.resize(sp.ck_ptr[n]);
@@ -1133,6 +1400,7 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
         e.g_val = sp.dpool + I[3];
         e.speed = sp.ipool + I[4];
         e.n_speed = I[5];
+        if (sp.exact) e.g_dense = sp.dpool + I[6];
         if (e.n_speed < 1) { err = "gyroscopic element without speed DOFs"; return false; }
         break;
       case GK_GEAR: {
@@ -1193,13 +1461,18 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
           std::to_string(cols);
     return false;
   }
-  R.use_woodbury = sp.solver == 1;
+  R.use_woodbury = sp.solver == 1 && !sp.exact;
+  if (sp.exact && !(sp.dense_m && sp.dense_c && sp.dense_k && sp.dense_am && sp.dense_ac &&
+                    sp.dense_ak && sp.dense_rows)) {
+    err = "exact mode without the dense matrices and rows";
+    return false;
+  }
   if (R.use_woodbury) {
-    R.B = {n, sp.b_ptr, sp.b_col};
+    R.B.n = n; R.B.ptr = sp.b_ptr; R.B.col = sp.b_col;
     R.base_pattern.pattern(n, sp.b_ptr, sp.b_col);
   }
   for (Vec *v : {&R.delta, &R.corr, &R.q1, &R.v1, &R.a1, &R.fc, &R.fn, &R.r, &R.ro, &R.scale,
-                 &R.acc, &R.qs, &R.absv, &R.tmp})
+                 &R.acc, &R.qs, &R.absv, &R.tmp, &R.Cv_it, &R.Kq_it, &R.Ma_it, &R.dense_tmp})
     v->assign(n, 0.0);
   R.tmp2.assign(std::max<size_t>(n, max_union), 0.0);
   R.bits.assign(R.n_state_bits, 0);
@@ -1210,12 +1483,20 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
   R.floors.assign(sp.n_groups, 0.0);
   for (int i = 0; i < n; ++i)
     if (sp.group[i] < 0 || sp.group[i] >= sp.n_groups) { err = "bad DOF group"; return false; }
+  R.M.segments();
+  R.CK.segments();
+  R.RS.n = n; R.RS.ptr = sp.rs_ptr; R.RS.col = sp.rs_col;
+  R.MCK.build(n, sp.m_ptr, sp.m_col, sp.m_val, sp.rs_ptr, sp.rs_col, sp.rsc_val, sp.rsk_val);
+  R.group_rows.assign(sp.n_groups, {});
+  for (int i = 0; i < n; ++i) R.group_rows[sp.group[i]].push_back(i);
   R.cur.resize(n);
   R.cur.t = sp.t0;
   std::memcpy(R.cur.q.data(), sp.q0, sizeof(double) * n);
   std::memcpy(R.cur.v.data(), sp.v0, sizeof(double) * n);
   std::memcpy(R.cur.a.data(), sp.a0, sizeof(double) * n);
   std::memcpy(R.cur.fn.data(), sp.fn0, sizeof(double) * n);
+  R.linear_terms(R.cur.a.data(), R.cur.v.data(), R.cur.q.data(), R.tmp.data(),
+                 R.cur.Cv.data(), R.cur.Kq.data());
   R.pool.resize(sp.max_halvings + 2);
   for (State &s : R.pool) s.resize(n);
   R.total_steps = sp.n_steps + (sp.last_h > 0.0 ? 1 : 0);

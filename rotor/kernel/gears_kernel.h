@@ -17,7 +17,7 @@
 extern "C" {
 #endif
 
-#define GK_ABI_VERSION 2
+#define GK_ABI_VERSION 4
 
 /* Each nonlinear element and each signal operation is a fixed-size record of GK_NI ints
  * and GK_ND doubles; variable-length data (tables, index lists, matrices) live in the
@@ -56,6 +56,11 @@ typedef struct gk_spec {
   /* C and K on one CSR pattern (the union of theirs) */
   const int32_t *ck_ptr, *ck_col;
   const double *c_val, *k_val;
+
+  /* C and K for the residual: the whole matrices (solver 0), or the base without the
+   * housed bearings (solver 1; their rank-one terms are the permanent terms below) */
+  const int32_t *rs_ptr, *rs_col;
+  const double *rsc_val, *rsk_val;
 
   /* convergence groups: group index of every DOF, 0..n_groups-1 */
   int32_t n_groups;
@@ -112,6 +117,13 @@ typedef struct gk_spec {
   const double *perm_d;          /* n_perm * 2 */
   /* factor-cache policy (as the Python stepper's): cleared when it holds more than this */
   int32_t cache_limit;
+
+  /* exact mode: numpy's arithmetic (BLAS ddot/dgemv on the dense arrays, dense LU), so that
+   * the run is bit for bit the Python engine's on the same machine and BLAS; solver 0 */
+  int32_t exact;
+  const double *dense_m, *dense_c, *dense_k;      /* n x n, row-major */
+  const double *dense_am, *dense_ac, *dense_ak;   /* their absolute values */
+  const double *dense_rows;                       /* n_rows x n: every sparse row, whole */
 } gk_spec;
 
 typedef struct gk_status {
