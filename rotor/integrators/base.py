@@ -181,11 +181,13 @@ def integrate(model, stepper, t_end: float, dt: float, q0=None, v0=None, t0: flo
                 raise IntegrationError(f"non-finite energy at t = {t1:.6g} s (an element's "
                                        "force or potential overflowed)", t1)
             if audit.gain() > ENERGY_GAIN_LIMIT:
+                others = [n for n in ("newmark-events", "bathe")
+                          if n != getattr(stepper, "name", "")]
                 raise IntegrationError(
                     f"numerically unstable at t = {t1:.6g} s: the mechanical energy "
                     f"({audit.E:.3g} J) is {audit.gain():.3g} times what the initial state "
                     "and the work put in can supply; the scheme is making energy (a stiff "
-                    "switch stepped over: use newmark-events or bathe, or a smaller dt)", t1)
+                    f"switch stepped over: use {' or '.join(others)}, or a smaller dt)", t1)
             s = s_new
             stats.steps += 1
             stats.iterations += info.iterations
