@@ -52,7 +52,7 @@ from .integrators.base import ENERGY_GAIN_LIMIT, IntegrationError, RunStats, ini
 LIBRARY = "libgears_kernel.so"
 ROOT = Path(__file__).resolve().parents[1]
 NI, ND = 24, 16            # record sizes, as GK_NI, GK_ND in gears_kernel.h
-ABI_VERSION = 4
+ABI_VERSION = 5
 
 # element and signal kinds (gears_kernel.h)
 UNBALANCE, BILINEAR, QUADLOSS, MOTOR, MOTOR_REACTION, GYRO, GEAR = 1, 2, 3, 4, 5, 6, 7
@@ -97,6 +97,7 @@ class GkSpec(ctypes.Structure):
                 ("sig_out", ctypes.c_void_p), ("state_t_out", ctypes.c_void_p),
                 ("state_q_out", ctypes.c_void_p),
                 ("solver", ctypes.c_int32),
+                ("b_perm", ctypes.c_void_p),
                 ("b_ptr", ctypes.c_void_p), ("b_col", ctypes.c_void_p),
                 ("bk_val", ctypes.c_void_p), ("bc_val", ctypes.c_void_p),
                 ("bm_val", ctypes.c_void_p),
@@ -550,7 +551,16 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
         split = _split_base(model, dt or 1e-5, beta, gamma, force=solver == "woodbury")
     if split is not None:
         keep, K_b, C_b, M_b, terms = split
-        b_ptr, b_col, bk, bc, bm = _csr_union([K_b, C_b, M_b], keep)
+        # The base factors in reverse Cuthill-McKee order: the beam's axial and two bending
+        # chains and the torsion chains come apart, each a narrow band.
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+        perm = np.asarray(reverse_cuthill_mckee(csr_matrix(keep), symmetric_mode=True),
+                          np.int32)
+        ix = np.ix_(perm, perm)
+        b_ptr, b_col, bk, bc, bm = _csr_union([K_b[ix], C_b[ix], M_b[ix]], keep[ix])
+        arrays["b_perm"] = perm
         rs_ptr, rs_col, rsc, rsk = _csr_union([C_b, K_b])
         arrays.update(rs_ptr=rs_ptr, rs_col=rs_col, rsc_val=rsc, rsk_val=rsk)
         perm_i = np.array([[b.row(u), b.row(w)] for u, w, _, _ in terms], np.int32).reshape(-1, 2)
@@ -572,6 +582,8 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
                       dense_k=np.ascontiguousarray(K), dense_am=np.abs(M), dense_ac=np.abs(C),
                       dense_ak=np.abs(K), dense_rows=b.dense_rows())
         chosen = "exact"
+    # The kernel reads raw pointers: every array C-contiguous (a reversed view is not).
+    arrays = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
     return Plan(model, arrays, names, len(nl_i), len(sig), chosen, n_perm, beta, gamma, rtol,
                 max_iterations)
 
@@ -645,6 +657,7 @@ def _run(plan: Plan, t_end, dt, max_halvings, sample_interval, state_interval, q
                   sig_cap=sig_cap, state_cap=state_cap, sig_out=_ptr(sig_out),
                   state_t_out=_ptr(state_t), state_q_out=_ptr(state_q),
                   solver=1 if plan.solver == "woodbury" else 0,
+                  b_perm=_ptr(A.get("b_perm")),
                   b_ptr=_ptr(A.get("b_ptr")), b_col=_ptr(A.get("b_col")),
                   bk_val=_ptr(A.get("bk_val")), bc_val=_ptr(A.get("bc_val")),
                   bm_val=_ptr(A.get("bm_val")), n_perm=plan.n_perm,

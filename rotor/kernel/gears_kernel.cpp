@@ -389,7 +389,7 @@ struct Envelope {
   int n = 0;
   std::vector<int32_t> s;         // envelope start of row/column i
   std::vector<int64_t> off;       // start of row i's lower (and column i's upper) segment
-  Vec L, U, D;
+  Vec L, U, D, Dinv;
   bool ok = false;
 
   void pattern(int n_, const int32_t *ptr, const int32_t *col) {
@@ -446,6 +446,8 @@ struct Envelope {
       if (!(std::fabs(dd) > 1e-13 * dmax)) return ok = false;
       D[i] = dd;
     }
+    Dinv.resize(n);
+    for (int i = 0; i < n; ++i) Dinv[i] = 1.0 / D[i];
     return ok = true;
   }
 
@@ -458,7 +460,7 @@ struct Envelope {
       x[i] = acc;
     }
     for (int j = n - 1; j >= 0; --j) {
-      double xj = x[j] / D[j];
+      double xj = x[j] * Dinv[j];
       x[j] = xj;
       const double *Uj = &U[off[j]];
       int sj = s[j];
@@ -511,7 +513,15 @@ struct SmallLU {
 struct DtContext {
   double dt = 0.0, cC = 0.0, cM = 0.0;
   Envelope env;
+  const int32_t *perm = nullptr;   // base row k is DOF perm[k]
+  mutable Vec work;
   bool ok = false;
+  void solve(double *x) const {    // x = A^-1 x
+    const int n = env.n;
+    for (int k = 0; k < n; ++k) work[k] = x[perm[k]];
+    env.solve(work.data());
+    for (int k = 0; k < n; ++k) x[perm[k]] = work[k];
+  }
   std::vector<Vec> Z;        // A^-1 u_j
   Vec G;                     // w_i . Z_j, r x r row-major
 };
@@ -765,8 +775,11 @@ struct Run {
       for (int i = 0; i < n; ++i) tmp2[i] = 0.5 * s.v[i];
       vmv = blas_dot(n, tmp2.data(), tmp.data());
     } else {
-      M.mul(sp.m_val, s.v.data(), tmp.data());
-      for (int i = 0; i < n; ++i) vmv += (0.5 * s.v[i]) * tmp[i];
+      for (int i = 0; i < n; ++i) {
+        double mv = 0.0;
+        for (int32_t p = M.ptr[i]; p < M.ptr[i + 1]; ++p) mv += sp.m_val[p] * s.v[M.col[p]];
+        vmv += (0.5 * s.v[i]) * mv;
+      }
     }
     return vmv + potential(s.q.data(), s.Kq.data());
   }
@@ -826,6 +839,8 @@ struct Run {
     c->cC = sp.gamma / (sp.beta * dt);
     c->cM = 1.0 / (sp.beta * dt * dt);
     c->env = base_pattern;
+    c->perm = sp.b_perm;
+    c->work.assign(n, 0.0);
     c->ok = c->env.factor(B.ptr, B.col, sp.bk_val, sp.bc_val, sp.bm_val, c->cC, c->cM);
     if (c->ok) {
       size_t r = slots.size();
@@ -833,7 +848,7 @@ struct Run {
       for (size_t j = 0; j < r; ++j) {
         const Row &u = slots[j].u;
         for (int32_t p = 0; p < u.n; ++p) c->Z[j][u.idx[p]] += u.val[p];
-        c->env.solve(c->Z[j].data());
+        c->solve(c->Z[j].data());
       }
       c->G.assign(r * r, 0.0);
       for (size_t i = 0; i < r; ++i)
@@ -937,7 +952,7 @@ struct Run {
       return;
     }
     const DtContext *c = f.ctx;
-    c->env.solve(x);
+    c->solve(x);
     const int m = f.cap.m;
     if (m == 0) return;
     double g[256];
@@ -974,16 +989,26 @@ struct Run {
   // Round-off level of residual entry i (NewmarkStepper._roundoff): 64 eps times the size
   // of the terms before they cancel, |M| acc + |C| |v1| + |K| (|q0| + |delta|), with the
   // whole matrices' entries.
+  // The sizes are formed here, entry by entry, from the step's state (ro_*).
   double roundoff(int i) const {
     if (sp.exact) return ro[i];
     double rM = 0.0, rC = 0.0, rK = 0.0;
-    for (int32_t p = M.ptr[i]; p < M.ptr[i + 1]; ++p) rM += absM[p] * acc[M.col[p]];
+    for (int32_t p = M.ptr[i]; p < M.ptr[i + 1]; ++p) {
+      const int32_t j = M.col[p];
+      const double acc_j = (std::fabs(delta[j]) + ro_dt * std::fabs(ro_v0[j])) / ro_bdt2 +
+                           ro_acc_a * std::fabs(ro_a0[j]);
+      rM += absM[p] * acc_j;
+    }
     for (int32_t p = CK.ptr[i]; p < CK.ptr[i + 1]; ++p) {
-      rC += absC[p] * absv[CK.col[p]];
-      rK += absK[p] * qs[CK.col[p]];
+      const int32_t j = CK.col[p];
+      rC += absC[p] * std::fabs(v1[j]);
+      rK += absK[p] * (std::fabs(ro_q0[j]) + std::fabs(delta[j]));
     }
     return 64 * EPS * (rM + rC + rK);
   }
+  // the step the round-off sizes refer to
+  const double *ro_q0 = nullptr, *ro_v0 = nullptr, *ro_a0 = nullptr;
+  double ro_dt = 0.0, ro_bdt2 = 1.0, ro_acc_a = 0.0;
 
   // Whether an entry of group gi above ``level`` stays above its round-off level.
   bool above_roundoff(int gi, double level) const {
@@ -1005,6 +1030,7 @@ struct Run {
     const double half_dt2 = 0.5 * dt * dt;
     const double acc_a = 0.5 / b;
     const double *q0 = s0.q.data(), *v0 = s0.v.data(), *a0 = s0.a.data();
+    ro_q0 = q0; ro_v0 = v0; ro_a0 = a0; ro_dt = dt; ro_bdt2 = bdt2; ro_acc_a = acc_a;
     for (int i = 0; i < n; ++i) delta[i] = dt * v0[i] + half_dt2 * a0[i];
     bool have_corr = false;
     const int G = sp.n_groups;
@@ -1013,10 +1039,13 @@ struct Run {
         q1[i] = q0[i] + delta[i];
         a1[i] = (delta[i] - dt * v0[i]) / bdt2 - c_a * a0[i];
         v1[i] = v0[i] + dt * ((1.0 - g) * a0[i] + g * a1[i]);
-        acc[i] = (std::fabs(delta[i]) + dt * std::fabs(v0[i])) / bdt2 + acc_a * std::fabs(a0[i]);
-        qs[i] = std::fabs(q0[i]) + std::fabs(delta[i]);
-        absv[i] = std::fabs(v1[i]);
       }
+      if (sp.exact)
+        for (int i = 0; i < n; ++i) {
+          acc[i] = (std::fabs(delta[i]) + dt * std::fabs(v0[i])) / bdt2 + acc_a * std::fabs(a0[i]);
+          qs[i] = std::fabs(q0[i]) + std::fabs(delta[i]);
+          absv[i] = std::fabs(v1[i]);
+        }
       forces(t1, q1.data(), v1.data(), fc.data(), fn.data(), bits.data());
       linear_terms(a1.data(), v1.data(), q1.data(), Ma_it.data(), Cv_it.data(), Kq_it.data());
       if (sp.exact) {

@@ -17,7 +17,7 @@
 extern "C" {
 #endif
 
-#define GK_ABI_VERSION 4
+#define GK_ABI_VERSION 5
 
 /* Each nonlinear element and each signal operation is a fixed-size record of GK_NI ints
  * and GK_ND doubles; variable-length data (tables, index lists, matrices) live in the
@@ -108,7 +108,9 @@ typedef struct gk_spec {
   /* linear solver: 0 dense LU (LAPACK) of the whole K_eff per state; 1 envelope LU of a
    * base matrix plus the low-rank terms by Sherman-Morrison-Woodbury */
   int32_t solver;
-  /* base of solver 1: K_b, C_b, M_b on one CSR pattern */
+  /* base of solver 1: K_b, C_b, M_b on one CSR pattern, in the order b_perm (row k of the
+   * base is DOF b_perm[k]: a bandwidth-reducing order) */
+  const int32_t *b_perm;
   const int32_t *b_ptr, *b_col;
   const double *bk_val, *bc_val, *bm_val;
   /* permanent rank-one terms of solver 1: (u row, w row) ints, (k, c) doubles each */
