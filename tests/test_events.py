@@ -1,5 +1,5 @@
 """Newmark with contact-event location (rotor/integrators/events.py) against exact
-references: the clearance oscillator's piecewise solution (tests/clearance.py), a graze's
+references: the clearance oscillator's piecewise solution (coupling/clearance_exact.py), a graze's
 free-flight parabola, energy conservation of piecewise-linear regimes, and the grinder
 against plain Newmark at a 10x finer step. Run with ``pytest -s`` for the measured
 numbers."""
@@ -18,7 +18,7 @@ from rotor.integrators.events import EventNewmarkStepper
 from rotor.model import assemble
 from rotor.shaft import Shaft
 
-from .clearance import evaluate, exact_clearance
+from coupling.clearance_exact import evaluate, exact_clearance
 from .test_gear_impact import J_G, J_P, K_MESH, M_EFF, OMEGA, R_G, R_P, torsional_pair
 
 T_CONTACT = math.pi / OMEGA          # duration of an undamped contact [s]
@@ -108,7 +108,7 @@ def test_switching_signs_are_exactly_the_states_evaluate_returns():
 
 # ---------------------------------------------------------- the clearance oscillator
 def test_damped_clearance_oscillator_regains_second_order_with_events():
-    """Reference: the exact piecewise solution (tests/clearance.py), contact damping
+    """Reference: the exact piecewise solution (coupling/clearance_exact.py), contact damping
     zeta = 0.1, no-pull lift-off. Plain Newmark is erratic there, about first order
     (test_gear_impact measured 1.06e-2, 5.3e-3, 1.04e-2, 3.3e-3, 5.7e-4 of B0 at
     T/80..T/1280). With the switches located, the least-squares slope of max|S - S_exact|

@@ -12,7 +12,7 @@ from rotor.integrators import NewmarkStepper, integrate
 from rotor.model import assemble
 from rotor.shaft import Shaft
 
-from .clearance import evaluate, exact_clearance
+from coupling.clearance_exact import evaluate, exact_clearance
 
 R_P, R_G = 0.007, 0.0175          # pitch radii of the grinder's pair (module 1 mm, 14/35)
 J_P, J_G = 6.9e-5, 1.98e-4        # armature side and spindle side [kg m^2]
@@ -90,7 +90,7 @@ def clearance_error(dt, zeta=0.0, t_end=None):
 
 
 def test_clearance_oscillator_converges_at_second_order_without_damping():
-    """Exact piecewise reference (tests/clearance.py). Undamped contact: the contact force
+    """Exact piecewise reference (coupling/clearance_exact.py). Undamped contact: the contact force
     is continuous, so average acceleration keeps about second order; measured slope of
     max|S - S_exact| / B0 against dt must be above 1.8 and the finest error below 1e-3."""
     T = math.pi / OMEGA
