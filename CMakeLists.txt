@@ -14,7 +14,20 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
+set(GEARS_KERNEL_SOURCES rotor/kernel/gears_kernel.cpp rotor/kernel/gears_kernel.h)
 add_library(gears_kernel SHARED rotor/kernel/gears_kernel.cpp)
+
+# The library carries a hash of its sources, so that rotor/native.py refuses a stale build
+# (sha1 of the concatenated sha1 hex digests of the sources, in this order). A source
+# change re-runs this configure step, which renews the hash.
+set(GEARS_SOURCE_HASHES "")
+foreach(src ${GEARS_KERNEL_SOURCES})
+  file(SHA1 ${CMAKE_CURRENT_SOURCE_DIR}/${src} h)
+  string(APPEND GEARS_SOURCE_HASHES ${h})
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${src})
+endforeach()
+string(SHA1 GEARS_SOURCE_HASH "${GEARS_SOURCE_HASHES}")
+target_compile_definitions(gears_kernel PRIVATE GEARS_SOURCE_HASH="${GEARS_SOURCE_HASH}")
 set_target_properties(gears_kernel PROPERTIES
   CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON
   LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

@@ -154,7 +154,7 @@ def accuracy(quick: bool, repeats: int, say) -> dict:
     grid = np.arange(int(round(t_end / rec["dt_s"])) + 1) * rec["dt_s"]
     for rtol in ((1e-5,) if quick else (1e-3, 1e-4, 1e-5, 1e-6)):
         walls, trace = [], None
-        for _ in range(1 if quick else min(repeats, 2)):
+        for _ in range(1):                           # stable: one run each
             trace, wall = ivp_trace(p.build(), t_end, grid, rtol=rtol)
             walls.append(wall)
         e_S, e_F, e_on = _errors(trace, ref_S, ref_peak, ref_on, p.B0, t_end)

@@ -51,6 +51,7 @@ from .integrators.base import ENERGY_GAIN_LIMIT, IntegrationError, RunStats, ini
 
 LIBRARY = "libgears_kernel.so"
 ROOT = Path(__file__).resolve().parents[1]
+SOURCES = ("rotor/kernel/gears_kernel.cpp", "rotor/kernel/gears_kernel.h")   # as CMakeLists
 NI, ND = 24, 16            # record sizes, as GK_NI, GK_ND in gears_kernel.h
 ABI_VERSION = 5
 
@@ -154,6 +155,7 @@ def load():
     for name, res, args in (("gk_abi_version", ctypes.c_int32, []),
                             ("gk_spec_size", ctypes.c_int32, []),
                             ("gk_status_size", ctypes.c_int32, []),
+                            ("gk_source_hash", ctypes.c_char_p, []),
                             ("gk_create", ctypes.c_void_p,
                              [ctypes.POINTER(GkSpec), ctypes.c_char_p, ctypes.c_int32]),
                             ("gk_run", ctypes.c_int32,
@@ -169,8 +171,24 @@ def load():
             or lib.gk_status_size() != ctypes.sizeof(GkStatus)):
         raise NativeUnavailable(f"the native kernel {path} does not match rotor/native.py "
                                 "(another ABI); rebuild it (./gears or cmake --build build)")
+    built, here = lib.gk_source_hash().decode(), source_hash()
+    if built and here and built != here:
+        raise NativeUnavailable(f"the native kernel {path} was built from other sources than "
+                                "rotor/kernel's (out of date); rebuild it (./gears or cmake "
+                                "--build build)")
     _LIB = (path, lib)
     return lib
+
+
+def source_hash() -> str:
+    """The hash CMakeLists.txt embeds for the kernel's sources here ("" if absent)."""
+    import hashlib
+
+    try:
+        parts = [hashlib.sha1((ROOT / s).read_bytes()).hexdigest() for s in SOURCES]
+    except OSError:
+        return ""
+    return hashlib.sha1("".join(parts).encode()).hexdigest()
 
 
 def available() -> tuple[bool, str]:

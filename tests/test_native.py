@@ -306,3 +306,21 @@ def test_cli_run_native_says_which_engine_ran(tmp_path):
         assert main(["run", str(scene_file), "--engine", engine, "--no-plots",
                      "-o", str(out)]) == 0
         assert json.loads((out / "summary.json").read_text())["engine"] == engine
+
+
+def test_gears_bench_quick_writes_the_figures(tmp_path):
+    """`gears bench -o DIR --quick` (short windows, a synthetic housing) writes bench.json
+    with the five figures of the issue and bench.md with its table; nothing is timed here."""
+    import json
+
+    from coupling.cli import main
+
+    assert main(["bench", "-o", str(tmp_path), "--quick", "--repeats", "1"]) == 0
+    report = json.loads((tmp_path / "bench.json").read_text())
+    for key in ("native_speedup_vs_python", "linear_rotor_us_per_step", "grinder_wall_s",
+                "grinder_us_per_step", "speedup_vs_solve_ivp"):
+        assert np.isfinite(report[key]) and report[key] > 0, key
+    assert report["against_python"]["native_exact_states_bit_identical"]
+    assert report["linear_rotor"]["dof"] == 54
+    table = (tmp_path / "bench.md").read_text()
+    assert "| linear rotor, 54 DOF" in table and "Cost per step" in table

@@ -11,7 +11,10 @@
 //   coupling/results.py          Recorder: samples every sample_interval, states every
 //                                state_interval
 // Matrix-vector products are sparse (CSR) and sum in another order than numpy's dense
-// BLAS, so the two engines agree to round-off, not bit for bit.
+// BLAS, so the two engines agree to round-off, not bit for bit. The exact mode (spec.exact)
+// calls the BLAS that numpy calls (ddot, dgemv on the dense arrays) wherever numpy does,
+// which makes the run the Python engine's bit for bit on the same machine (O(n^2) per
+// iteration: a check of the transcription, and of what round-off decides).
 //
 // Linear solves: solver 0 factors the whole K_eff (dense LAPACK dgetrf) once per discrete
 // state, as the Python stepper does. Solver 1 factors a base matrix once per dt (the
@@ -159,10 +162,14 @@ struct Row {
 // M, C, K (or their residual parts) on the union of their patterns, one pass for M a,
 // C v, K q: three independent sums per row. Runs of 8 or more consecutive columns (the
 // housing's block of a dense coupling) are summed as vectors.
+typedef double v4d __attribute__((vector_size(32)));
+
 struct Csr3 {
   int n = 0;
   std::vector<int32_t> ptr, col, runs_ptr, runs;
   Vec m, c, k;
+  std::vector<v4d> mck;            // (m, c, k, 0) of each entry
+  mutable std::vector<v4d> x3;     // (a, v, q, 0) of each DOF
   void build(int n_, const int32_t *mp, const int32_t *mc, const double *mv,
              const int32_t *rp, const int32_t *rc, const double *cv, const double *kv) {
     n = n_;
@@ -189,9 +196,22 @@ struct Csr3 {
       ptr.push_back(p1);
       runs_ptr.push_back((int32_t)runs.size() / 2);
     }
+    mck.resize(col.size());
+    for (size_t p = 0; p < col.size(); ++p) mck[p] = v4d{m[p], c[p], k[p], 0.0};
+    x3.resize(n);
   }
   void mul(const double *a, const double *v, const double *q, double *Ma, double *Cv,
            double *Kq) const {
+    if (runs.empty()) {
+      // the three sums side by side in one vector register, entry by entry in order
+      for (int j = 0; j < n; ++j) x3[j] = v4d{a[j], v[j], q[j], 0.0};
+      for (int i = 0; i < n; ++i) {
+        v4d acc = {0.0, 0.0, 0.0, 0.0};
+        for (int32_t p = ptr[i]; p < ptr[i + 1]; ++p) acc += mck[p] * x3[col[p]];
+        Ma[i] = acc[0]; Cv[i] = acc[1]; Kq[i] = acc[2];
+      }
+      return;
+    }
     for (int i = 0; i < n; ++i) {
       double sm = 0.0, sc = 0.0, sk = 0.0;
       int32_t p = ptr[i];
@@ -264,8 +284,8 @@ struct PitchError {
 
 // np.interp(x, xp, fp) for increasing xp, held constant beyond the ends.
 double np_interp(double x, const double *xp, const double *fp, int32_t n) {
-  if (n == 1) return x < xp[0] ? fp[0] : (x > xp[0] ? fp[0] : fp[0]);
   if (std::isnan(x)) return x;
+  if (n == 1) return fp[0];
   if (x < xp[0]) return fp[0];
   if (x > xp[n - 1]) return fp[n - 1];
   if (x == xp[n - 1]) return fp[n - 1];
@@ -336,41 +356,6 @@ struct SigOp {
 struct Csr {
   int32_t n = 0;
   const int32_t *ptr = nullptr, *col = nullptr;
-  // The same rows as runs of consecutive columns (the housing's block and the rotor's
-  // band are such runs), so that the inner products vectorize without gathers.
-  std::vector<int32_t> row_seg, seg_col, seg_len, seg_off;
-  void segments() {
-    row_seg.assign(n + 1, 0);
-    seg_col.clear(); seg_len.clear(); seg_off.clear();
-    for (int i = 0; i < n; ++i) {
-      for (int32_t p = ptr[i]; p < ptr[i + 1];) {
-        int32_t q = p + 1;
-        while (q < ptr[i + 1] && col[q] == col[q - 1] + 1) ++q;
-        seg_col.push_back(col[p]);
-        seg_len.push_back(q - p);
-        seg_off.push_back(p);
-        p = q;
-      }
-      row_seg[i + 1] = (int32_t)seg_col.size();
-    }
-  }
-  // y = A x (values val on this pattern)
-  void mul(const double *val, const double *x, double *y) const {
-    for (int i = 0; i < n; ++i) {
-      double s = 0.0;
-      for (int32_t g = row_seg[i]; g < row_seg[i + 1]; ++g) {
-        const double *a = val + seg_off[g], *xx = x + seg_col[g];
-        const int32_t len = seg_len[g];
-        if (len < 8) {
-          for (int32_t k = 0; k < len; ++k) s += a[k] * xx[k];
-        } else {
-#pragma omp simd reduction(+ : s)
-          for (int32_t k = 0; k < len; ++k) s += a[k] * xx[k];
-        }
-      }
-      y[i] = s;
-    }
-  }
 };
 
 struct State {
@@ -535,12 +520,13 @@ struct Factor {
   DtContext *ctx = nullptr;
   std::vector<int32_t> cols; // active candidate columns
   SmallLU cap;
+  std::vector<Vec> Q;        // Z_J Cap^-1, by columns
 };
 
 struct Run {
   gk_spec sp;
   int n = 0;
-  Csr M, CK, B, RS;
+  Csr M, CK, B;
   Csr3 MCK;     // M and the residual's C, K on one pattern
   std::vector<Element> nl;
   std::vector<SigOp> sig;
@@ -574,7 +560,7 @@ struct Run {
 
   // scratch
   Vec delta, corr, q1, v1, a1, fc, fn, r, ro, scale, acc, qs, absv, tmp, tmp2, Cv_it, Kq_it, Ma_it,
-      dense_tmp;
+      dense_tmp, ar;
   std::vector<std::vector<int32_t>> group_rows;
   std::vector<uint8_t> bits;
   std::vector<double> g_res, g_scale, g_corr, g_delta;
@@ -880,6 +866,21 @@ struct Run {
     }
     if (m > 0 && !f.cap.factor(m, cap)) return false;
     f.cap.m = m;
+    // Q = Z_J Cap^-1, so that a solve is x = y - Q (W_J^T y) with y = A^-1 b
+    f.Q.assign(m, Vec(n, 0.0));
+    Vec e(m);
+    for (int b = 0; b < m; ++b) {
+      std::fill(e.begin(), e.end(), 0.0);
+      e[b] = 1.0;
+      f.cap.solve(e.data());                  // e = Cap^-1 e_b, column b of Cap^-1
+      for (int a = 0; a < m; ++a) {           // Q[:, b] += Z_a Cap^-1[a, b]
+        const double w = e[a];
+        if (w == 0.0) continue;
+        const double *z = c->Z[f.cols[a]].data();
+        double *qb = f.Q[b].data();
+        for (int i = 0; i < n; ++i) qb[i] += z[i] * w;
+      }
+    }
     return verify(f, dt);
   }
 
@@ -960,11 +961,10 @@ struct Run {
     double *gp = g;
     if (m > 256) { gbig.resize(m); gp = gbig.data(); }
     for (int a = 0; a < m; ++a) gp[a] = slots[f.cols[a]].w.dot(x);
-    f.cap.solve(gp);
-    for (int a = 0; a < m; ++a) {
-      const double *z = c->Z[f.cols[a]].data();
-      const double ta = gp[a];
-      for (int i = 0; i < n; ++i) x[i] -= z[i] * ta;
+    for (int b = 0; b < m; ++b) {
+      const double *qb = f.Q[b].data();
+      const double tb = gp[b];
+      for (int i = 0; i < n; ++i) x[i] -= qb[i] * tb;
     }
   }
 
@@ -1009,6 +1009,31 @@ struct Run {
   // the step the round-off sizes refer to
   const double *ro_q0 = nullptr, *ro_v0 = nullptr, *ro_a0 = nullptr;
   double ro_dt = 0.0, ro_bdt2 = 1.0, ro_acc_a = 0.0;
+
+  // Per DOF group: the largest |r| (before the floor) and term, and with a correction the
+  // largest |correction| and |delta|.
+  void group_maxima(bool have_corr) {
+    const int32_t *grp = sp.group;
+    const double *arp = ar.data(), *scp = scale.data(), *cp = corr.data(), *dp = delta.data();
+    for (int gi = 0; gi < sp.n_groups; ++gi) {
+      double mr = 0.0, ms = 0.0, mc = 0.0, md = 0.0;
+#pragma omp simd reduction(max : mr, ms)
+      for (int i = 0; i < n; ++i) {
+        const bool in = grp[i] == gi;
+        mr = std::max(mr, in ? arp[i] : 0.0);
+        ms = std::max(ms, in ? scp[i] : 0.0);
+      }
+      if (have_corr) {
+#pragma omp simd reduction(max : mc, md)
+        for (int i = 0; i < n; ++i) {
+          const bool in = grp[i] == gi;
+          mc = std::max(mc, in ? std::fabs(cp[i]) : 0.0);
+          md = std::max(md, in ? std::fabs(dp[i]) : 0.0);
+        }
+      }
+      g_res[gi] = mr; g_scale[gi] = ms; g_corr[gi] = mc; g_delta[gi] = md;
+    }
+  }
 
   // Whether an entry of group gi above ``level`` stays above its round-off level.
   bool above_roundoff(int gi, double level) const {
@@ -1055,25 +1080,26 @@ struct Run {
         blas_mv(n, sp.dense_ak, qs.data(), dense_tmp.data());
         for (int i = 0; i < n; ++i) ro[i] = 64 * EPS * (ro[i] + tmp[i] + dense_tmp[i]);
       }
-      bool finite = true;
-      for (int gi = 0; gi < G; ++gi) {
-        g_res[gi] = 0.0; g_scale[gi] = 0.0; g_corr[gi] = 0.0; g_delta[gi] = 0.0;
-      }
-      for (int i = 0; i < n; ++i) {
-        const double Ma = Ma_it[i], Cv = Cv_it[i], Kq = Kq_it[i];
-        double ri = fc[i] + fn[i] - Ma - Cv - Kq;
-        if (!std::isfinite(ri)) finite = false;
-        r[i] = ri;
-        double sc = std::max(std::max(std::max(std::fabs(fc[i]), std::fabs(fn[i])),
-                                      std::max(std::fabs(Ma), std::fabs(Cv))), std::fabs(Kq));
-        int gi = sp.group[i];
-        g_res[gi] = std::max(g_res[gi], std::fabs(ri));     // before the round-off floor
-        if (sc > g_scale[gi]) g_scale[gi] = sc;
-        if (have_corr) {
-          g_corr[gi] = std::max(g_corr[gi], std::fabs(corr[i]));
-          g_delta[gi] = std::max(g_delta[gi], std::fabs(delta[i]));
+      // r = f_c + f_n - M a - C v - K q; its size before the round-off floor and the
+      // largest term of each entry (NewmarkStepper.step, _converged), then per group
+      int bad = 0;
+      {
+        const double *fcp = fc.data(), *fnp = fn.data(), *Map = Ma_it.data(),
+                     *Cvp = Cv_it.data(), *Kqp = Kq_it.data();
+        double *rp = r.data(), *arp = ar.data(), *scp = scale.data();
+#pragma omp simd reduction(| : bad)
+        for (int i = 0; i < n; ++i) {
+          const double ri = fcp[i] + fnp[i] - Map[i] - Cvp[i] - Kqp[i];
+          rp[i] = ri;
+          arp[i] = std::fabs(ri);
+          bad |= !(ri - ri == 0.0);          // not finite
+          scp[i] = std::max(std::max(std::max(std::fabs(fcp[i]), std::fabs(fnp[i])),
+                                     std::max(std::fabs(Map[i]), std::fabs(Cvp[i]))),
+                            std::fabs(Kqp[i]));
         }
       }
+      const bool finite = !bad;
+      if (finite) group_maxima(have_corr);
       if (!finite) {
         why_kind = 1; why_t1 = t1; why_dt = dt;
         return 1;
@@ -1501,7 +1527,8 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
     R.base_pattern.pattern(n, sp.b_ptr, sp.b_col);
   }
   for (Vec *v : {&R.delta, &R.corr, &R.q1, &R.v1, &R.a1, &R.fc, &R.fn, &R.r, &R.ro, &R.scale,
-                 &R.acc, &R.qs, &R.absv, &R.tmp, &R.Cv_it, &R.Kq_it, &R.Ma_it, &R.dense_tmp})
+                 &R.acc, &R.qs, &R.absv, &R.tmp, &R.Cv_it, &R.Kq_it, &R.Ma_it, &R.dense_tmp,
+                 &R.ar})
     v->assign(n, 0.0);
   R.tmp2.assign(std::max<size_t>(n, max_union), 0.0);
   R.bits.assign(R.n_state_bits, 0);
@@ -1512,9 +1539,6 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
   R.floors.assign(sp.n_groups, 0.0);
   for (int i = 0; i < n; ++i)
     if (sp.group[i] < 0 || sp.group[i] >= sp.n_groups) { err = "bad DOF group"; return false; }
-  R.M.segments();
-  R.CK.segments();
-  R.RS.n = n; R.RS.ptr = sp.rs_ptr; R.RS.col = sp.rs_col;
   R.MCK.build(n, sp.m_ptr, sp.m_col, sp.m_val, sp.rs_ptr, sp.rs_col, sp.rsc_val, sp.rsk_val);
   R.group_rows.assign(sp.n_groups, {});
   for (int i = 0; i < n; ++i) R.group_rows[sp.group[i]].push_back(i);
@@ -1536,7 +1560,12 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
 
 extern "C" {
 
+#ifndef GEARS_SOURCE_HASH
+#define GEARS_SOURCE_HASH ""
+#endif
+
 int32_t gk_abi_version(void) { return GK_ABI_VERSION; }
+const char *gk_source_hash(void) { return GEARS_SOURCE_HASH; }
 int32_t gk_spec_size(void) { return (int32_t)sizeof(gk_spec); }
 int32_t gk_status_size(void) { return (int32_t)sizeof(gk_status); }
 

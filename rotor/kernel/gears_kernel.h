@@ -151,6 +151,8 @@ typedef struct gk_status {
 } gk_status;
 
 int32_t gk_abi_version(void);
+/* sha1 of the sources the library was built from (see CMakeLists.txt), or "" */
+const char *gk_source_hash(void);
 int32_t gk_spec_size(void);
 int32_t gk_status_size(void);
 
