@@ -47,17 +47,6 @@ class BatheStepper(NewmarkStepper):
                          gamma=0.5)
         self._factors_bdf: dict = {}
 
-    def _converged(self, r, terms, correction, delta, roundoff) -> bool:
-        """Newmark's tests, but only an accepted iterate may raise the remembered force
-        scale (``_scale_floor``): otherwise a diverging iterate's huge forces would loosen
-        the tolerance of every later iterate, and a failed step's halves would accept
-        garbage."""
-        floor = list(self._scale_floor)
-        if super()._converged(r, terms, correction, delta, roundoff):
-            return True
-        self._scale_floor = floor
-        return False
-
     # -- sub-step 2: three-point backward Euler ------------------------------------------
     @staticmethod
     def _bdf_kinematics(delta, s0: State, sh: State, dt):

@@ -95,17 +95,6 @@ class GeneralizedAlphaStepper(NewmarkStepper):
             self.factorizations += 1
         return lu
 
-    def _converged(self, r, terms, correction, delta, roundoff) -> bool:
-        """Newmark's tests, but only an accepted iterate may raise the remembered force
-        scale (``_scale_floor``): otherwise a diverging iterate's huge forces would loosen
-        the tolerance of every later iterate, and a failed step's halves would accept
-        garbage."""
-        floor = list(self._scale_floor)
-        if super()._converged(r, terms, correction, delta, roundoff):
-            return True
-        self._scale_floor = floor
-        return False
-
     def _old_forces(self, s0: State):
         """(f_c, f_n) at the old state: kept from the step that returned ``s0`` (the same
         q and v arrays; the time may have been snapped to the grid by a few ulp), else
