@@ -560,7 +560,7 @@ struct Run {
 
   // scratch
   Vec delta, corr, q1, v1, a1, fc, fn, r, ro, scale, acc, qs, absv, tmp, tmp2, Cv_it, Kq_it, Ma_it,
-      dense_tmp, ar;
+      dense_tmp;
   std::vector<std::vector<int32_t>> group_rows;
   std::vector<uint8_t> bits;
   std::vector<double> g_res, g_scale, g_corr, g_delta;
@@ -1010,31 +1010,6 @@ struct Run {
   const double *ro_q0 = nullptr, *ro_v0 = nullptr, *ro_a0 = nullptr;
   double ro_dt = 0.0, ro_bdt2 = 1.0, ro_acc_a = 0.0;
 
-  // Per DOF group: the largest |r| (before the floor) and term, and with a correction the
-  // largest |correction| and |delta|.
-  void group_maxima(bool have_corr) {
-    const int32_t *grp = sp.group;
-    const double *arp = ar.data(), *scp = scale.data(), *cp = corr.data(), *dp = delta.data();
-    for (int gi = 0; gi < sp.n_groups; ++gi) {
-      double mr = 0.0, ms = 0.0, mc = 0.0, md = 0.0;
-#pragma omp simd reduction(max : mr, ms)
-      for (int i = 0; i < n; ++i) {
-        const bool in = grp[i] == gi;
-        mr = std::max(mr, in ? arp[i] : 0.0);
-        ms = std::max(ms, in ? scp[i] : 0.0);
-      }
-      if (have_corr) {
-#pragma omp simd reduction(max : mc, md)
-        for (int i = 0; i < n; ++i) {
-          const bool in = grp[i] == gi;
-          mc = std::max(mc, in ? std::fabs(cp[i]) : 0.0);
-          md = std::max(md, in ? std::fabs(dp[i]) : 0.0);
-        }
-      }
-      g_res[gi] = mr; g_scale[gi] = ms; g_corr[gi] = mc; g_delta[gi] = md;
-    }
-  }
-
   // Whether an entry of group gi above ``level`` stays above its round-off level.
   bool above_roundoff(int gi, double level) const {
     for (int32_t i : group_rows[gi]) {
@@ -1080,26 +1055,25 @@ struct Run {
         blas_mv(n, sp.dense_ak, qs.data(), dense_tmp.data());
         for (int i = 0; i < n; ++i) ro[i] = 64 * EPS * (ro[i] + tmp[i] + dense_tmp[i]);
       }
-      // r = f_c + f_n - M a - C v - K q; its size before the round-off floor and the
-      // largest term of each entry (NewmarkStepper.step, _converged), then per group
-      int bad = 0;
-      {
-        const double *fcp = fc.data(), *fnp = fn.data(), *Map = Ma_it.data(),
-                     *Cvp = Cv_it.data(), *Kqp = Kq_it.data();
-        double *rp = r.data(), *arp = ar.data(), *scp = scale.data();
-#pragma omp simd reduction(| : bad)
-        for (int i = 0; i < n; ++i) {
-          const double ri = fcp[i] + fnp[i] - Map[i] - Cvp[i] - Kqp[i];
-          rp[i] = ri;
-          arp[i] = std::fabs(ri);
-          bad |= !(ri - ri == 0.0);          // not finite
-          scp[i] = std::max(std::max(std::max(std::fabs(fcp[i]), std::fabs(fnp[i])),
-                                     std::max(std::fabs(Map[i]), std::fabs(Cvp[i]))),
-                            std::fabs(Kqp[i]));
+      bool finite = true;
+      for (int gi = 0; gi < G; ++gi) {
+        g_res[gi] = 0.0; g_scale[gi] = 0.0; g_corr[gi] = 0.0; g_delta[gi] = 0.0;
+      }
+      for (int i = 0; i < n; ++i) {
+        const double Ma = Ma_it[i], Cv = Cv_it[i], Kq = Kq_it[i];
+        double ri = fc[i] + fn[i] - Ma - Cv - Kq;
+        if (!std::isfinite(ri)) finite = false;
+        r[i] = ri;
+        double sc = std::max(std::max(std::max(std::fabs(fc[i]), std::fabs(fn[i])),
+                                      std::max(std::fabs(Ma), std::fabs(Cv))), std::fabs(Kq));
+        int gi = sp.group[i];
+        g_res[gi] = std::max(g_res[gi], std::fabs(ri));     // before the round-off floor
+        if (sc > g_scale[gi]) g_scale[gi] = sc;
+        if (have_corr) {
+          g_corr[gi] = std::max(g_corr[gi], std::fabs(corr[i]));
+          g_delta[gi] = std::max(g_delta[gi], std::fabs(delta[i]));
         }
       }
-      const bool finite = !bad;
-      if (finite) group_maxima(have_corr);
       if (!finite) {
         why_kind = 1; why_t1 = t1; why_dt = dt;
         return 1;
@@ -1527,8 +1501,7 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
     R.base_pattern.pattern(n, sp.b_ptr, sp.b_col);
   }
   for (Vec *v : {&R.delta, &R.corr, &R.q1, &R.v1, &R.a1, &R.fc, &R.fn, &R.r, &R.ro, &R.scale,
-                 &R.acc, &R.qs, &R.absv, &R.tmp, &R.Cv_it, &R.Kq_it, &R.Ma_it, &R.dense_tmp,
-                 &R.ar})
+                 &R.acc, &R.qs, &R.absv, &R.tmp, &R.Cv_it, &R.Kq_it, &R.Ma_it, &R.dense_tmp})
     v->assign(n, 0.0);
   R.tmp2.assign(std::max<size_t>(n, max_union), 0.0);
   R.bits.assign(R.n_state_bits, 0);
