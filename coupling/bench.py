@@ -164,13 +164,27 @@ def accuracy(quick: bool, repeats: int, say) -> dict:
             f"{e_F:8.2e}, {statistics.median(walls):7.2f} s")
     ivp_ok = [r for r in ivp_rows if r["err_peak_force_rel"] <= max(1e-2, rec["err_peak_force_rel"])]
     ivp_best = min(ivp_ok or ivp_rows, key=lambda r: r["wall_s"])
+    # A stricter measure: the native wall time at the S error of solve_ivp's loosest run,
+    # interpolated log-log along the native dt ladder (solve_ivp's cost hardly depends on
+    # its tolerance: the contact stiffness limits its explicit steps).
+    loose = max(ivp_rows, key=lambda r: r["err_S_over_B0"])
+    pts = sorted((r["err_S_over_B0"], r["wall_s"]) for r in rows if r["err_S_over_B0"] > 0)
+    e, w = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    inside = pts[0][0] <= loose["err_S_over_B0"] <= pts[-1][0]
+    native_wall_at_S = float(np.exp(np.interp(math.log(loose["err_S_over_B0"]), e, w))) \
+        if inside else math.nan
     return {"problem": p.name, "note": p.note, "t_end_s": t_end, "reference": {
                 "method": "solve_ivp DOP853 with events", "rtol": 1e-8 if quick else 1e-10,
                 "wall_s": ref_wall, "fine_native_dt_s": dt_ref,
                 "fine_native_err_S_over_B0": conf[0], "fine_native_err_peak_rel": conf[1]},
             "native": rows, "recommended_dt_s": rec["dt_s"], "recommended": rec,
             "solve_ivp": ivp_rows, "solve_ivp_at_same_accuracy": ivp_best,
-            "speedup_vs_solve_ivp": ivp_best["wall_s"] / rec["wall_s"]}
+            "speedup_vs_solve_ivp": ivp_best["wall_s"] / rec["wall_s"],
+            "at_equal_S_error": {"err_S_over_B0": loose["err_S_over_B0"],
+                                 "solve_ivp_rtol": loose["rtol"],
+                                 "solve_ivp_wall_s": loose["wall_s"],
+                                 "native_wall_s": native_wall_at_S,
+                                 "speedup": loose["wall_s"] / native_wall_at_S}}
 
 
 def _timed_trace(model, t_end, dt):
@@ -199,8 +213,20 @@ def _child(spec: dict) -> dict:
             "iterations_per_step": stats.mean_iterations, "factorizations": stats.factorizations,
             "energy_residual": stats.energy_residual, "engine": result.meta["engine"],
             "peak_impact_force_N": float(np.max(np.abs(result.signals["bevel_impact_force_N"]))),
-            "maxrss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "maxrss_MB": _peak_rss_MB(),
             "recorded_MB": held / 2 ** 20, "n_dof": len(result.layout.get("dof_names", []))}
+
+
+def _peak_rss_MB() -> float:
+    """This process's peak resident memory [MB]: VmHWM (Linux keeps ru_maxrss across exec,
+    so a child would report its parent's peak), else ru_maxrss."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def _in_child(spec: dict) -> dict:
@@ -434,8 +460,9 @@ def markdown(r: dict) -> str:
              f"time loop) | < 10 s |",
              f"| its cost per step | {g['us_per_step']:.2f} us, {g['iterations_per_step']:.2f} "
              f"iterations, {g['factorizations']} factorizations | |",
-             f"| its peak memory (one-step process) | {g['maxrss_MB']:.0f} MB "
-             f"({g['baseline_maxrss_MB']:.0f} MB; recorded arrays {g['recorded_MB']:.1f} MB) | |",
+             f"| its peak memory (a process running only that; one that stops after one step) | "
+             f"{g['maxrss_MB']:.0f} MB ({g['baseline_maxrss_MB']:.0f} MB; the recorded arrays "
+             f"{g['recorded_MB']:.1f} MB) | |",
              f"| native / Python on the first {vs['window_s'] * 1e3:g} ms | "
              f"{vs['native_speedup_vs_python']:.1f}x ({py['us_per_step']:.0f} against "
              f"{vs['engines']['native']['us_per_step']:.2f} us/step; Python's 2 s run scaled "
@@ -451,7 +478,12 @@ def markdown(r: dict) -> str:
              f"| solve_ivp (DOP853, rtol {ivp['rtol']:g}) at the same 1 % peak force, "
              f"{acc['t_end_s'] * 1e3:g} ms of grinder-rigid | {r['speedup_vs_solve_ivp']:.0f}x "
              f"slower ({ivp['wall_s']:.2f} s against {acc['recommended']['wall_s'] * 1e3:.1f} ms)"
-             " | |"]
+             " | |",
+             f"| solve_ivp at the same S error ({acc['at_equal_S_error']['err_S_over_B0']:.1e} "
+             f"B0: rtol {acc['at_equal_S_error']['solve_ivp_rtol']:g}; native interpolated "
+             f"along its dt ladder) | {acc['at_equal_S_error']['speedup']:.0f}x slower "
+             f"({acc['at_equal_S_error']['solve_ivp_wall_s']:.2f} s against "
+             f"{acc['at_equal_S_error']['native_wall_s'] * 1e3:.1f} ms) | |"]
     if "scene_dt" in r["grinder"]:
         s = r["grinder"]["scene_dt"]
         lines.insert(6, f"| the same at the scene's dt = {r['grinder']['scene_dt_s']:g} s | "

@@ -29,6 +29,15 @@ bearing-to-housing coupling and every active contact or knee as a rank-one term
 rows; ``dense`` factors the whole K_eff per state with LAPACK, as the Python stepper does.
 ``auto`` takes ``woodbury`` when the split is clean and cheaper. Each Woodbury
 factorization is checked against K_eff and falls back to dense when not accurate.
+
+``exact=True`` (the engine 'native-exact') evaluates with numpy's own arithmetic: BLAS
+ddot and dgemv on the dense rows and matrices wherever numpy calls them, and the dense LU.
+The run is then the Python engine's bit for bit on the same machine and BLAS (states,
+iteration counts, energy audit), at O(n^2) per iteration. The fast mode agrees to
+round-off; where the reference's convergence test is decided by round-off (a residual
+entry at its round-off floor decides the correction test), it may take one iteration more
+or less at that step, as the Python engine itself does with its matrices in another
+memory order (tests/test_native.py).
 """
 from __future__ import annotations
 
@@ -53,7 +62,7 @@ LIBRARY = "libgears_kernel.so"
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = ("rotor/kernel/gears_kernel.cpp", "rotor/kernel/gears_kernel.h")   # as CMakeLists
 NI, ND = 24, 16            # record sizes, as GK_NI, GK_ND in gears_kernel.h
-ABI_VERSION = 5
+ABI_VERSION = 6
 
 # element and signal kinds (gears_kernel.h)
 UNBALANCE, BILINEAR, QUADLOSS, MOTOR, MOTOR_REACTION, GYRO, GEAR = 1, 2, 3, 4, 5, 6, 7
@@ -647,7 +656,7 @@ def _run(plan: Plan, t_end, dt, max_halvings, sample_interval, state_interval, q
     sig_cap = _capacity(n_calls, span, sample_interval, t_end)
     state_cap = _capacity(n_calls, span, state_interval, t_end) if state_interval > 0 else 0
     n_sig = len(plan.names)
-    sig_out = np.zeros((sig_cap, n_sig))
+    sig_out = np.zeros((n_sig, sig_cap))      # one contiguous row per signal
     state_t = np.zeros(max(state_cap, 1))
     state_q = np.zeros((max(state_cap, 1), n))
     A = plan.arrays
@@ -709,8 +718,10 @@ def _run(plan: Plan, t_end, dt, max_halvings, sample_interval, state_interval, q
     if status.state == 3:
         raise RuntimeError("the native kernel failed internally")
     ns, nq = int(status.n_samples), int(status.n_states)
-    columns = {name: sig_out[:ns, j].copy() for j, name in enumerate(plan.names)}
-    states = {} if nq == 0 else {"time_s": state_t[:nq].copy(), "q": state_q[:nq].copy()}
+    # Views of the kernel's buffers (no copies: the recording is the only memory a long run
+    # grows by).
+    columns = {name: sig_out[j, :ns] for j, name in enumerate(plan.names)}
+    states = {} if nq == 0 else {"time_s": state_t[:nq], "q": state_q[:nq]}
     recording = Recording(columns, states)
     stats.extra["native_linear_solver"] = plan.solver
     if status.dense_fallbacks:

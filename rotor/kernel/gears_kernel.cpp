@@ -562,6 +562,7 @@ struct Run {
   Vec delta, corr, q1, v1, a1, fc, fn, r, ro, scale, acc, qs, absv, tmp, tmp2, Cv_it, Kq_it, Ma_it,
       dense_tmp;
   std::vector<std::vector<int32_t>> group_rows;
+  Vec sample_row;
   std::vector<uint8_t> bits;
   std::vector<double> g_res, g_scale, g_corr, g_delta;
   // step failure details
@@ -1157,7 +1158,7 @@ struct Run {
     if (sp.sample_interval > 0.0 && !due(s.t, next_sample)) return;
     next_sample = s.t + sp.sample_interval;
     if (st.n_samples >= sp.sig_cap) return;
-    double *out = sp.sig_out + st.n_samples * sp.n_signals;
+    double *out = sample_row.data();
     int col = 0;
     const double *q = s.q.data(), *v = s.v.data(), *a = s.a.data();
     for (const SigOp &op : sig) {
@@ -1184,6 +1185,8 @@ struct Run {
           break;
       }
     }
+    // column-major: each signal's samples are contiguous
+    for (int j = 0; j < sp.n_signals; ++j) sp.sig_out[(size_t)j * sp.sig_cap + st.n_samples] = out[j];
     ++st.n_samples;
   }
 
@@ -1504,6 +1507,7 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
                  &R.acc, &R.qs, &R.absv, &R.tmp, &R.Cv_it, &R.Kq_it, &R.Ma_it, &R.dense_tmp})
     v->assign(n, 0.0);
   R.tmp2.assign(std::max<size_t>(n, max_union), 0.0);
+  R.sample_row.assign(sp.n_signals, 0.0);
   R.bits.assign(R.n_state_bits, 0);
   R.g_res.assign(sp.n_groups, 0.0);
   R.g_scale.assign(sp.n_groups, 0.0);

@@ -17,7 +17,7 @@
 extern "C" {
 #endif
 
-#define GK_ABI_VERSION 5
+#define GK_ABI_VERSION 6
 
 /* Each nonlinear element and each signal operation is a fixed-size record of GK_NI ints
  * and GK_ND doubles; variable-length data (tables, index lists, matrices) live in the
@@ -101,7 +101,7 @@ typedef struct gk_spec {
   /* recording */
   double sample_interval, state_interval;
   int64_t sig_cap, state_cap;
-  double *sig_out;               /* sig_cap * n_signals, row-major */
+  double *sig_out;               /* n_signals * sig_cap: signal j's samples at j * sig_cap */
   double *state_t_out;           /* state_cap */
   double *state_q_out;           /* state_cap * n */
 
