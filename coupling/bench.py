@@ -162,7 +162,8 @@ def accuracy(quick: bool, repeats: int, say) -> dict:
                          "err_peak_force_rel": e_F, "err_onset_s": e_on})
         say(f"    solve_ivp DOP853 rtol = {rtol:7.0e}: S {e_S:8.2e} B0, peak force "
             f"{e_F:8.2e}, {statistics.median(walls):7.2f} s")
-    ivp_ok = [r for r in ivp_rows if r["err_peak_force_rel"] <= max(1e-2, rec["err_peak_force_rel"])]
+    target = max(1e-2, rec["err_peak_force_rel"])
+    ivp_ok = [r for r in ivp_rows if r["err_peak_force_rel"] <= target]
     ivp_best = min(ivp_ok or ivp_rows, key=lambda r: r["wall_s"])
     # A stricter measure: the native wall time at the S error of solve_ivp's loosest run,
     # interpolated log-log along the native dt ladder (solve_ivp's cost hardly depends on
@@ -391,7 +392,8 @@ def run_bench(out: Path, repeats: int = 3, quick: bool = False, python_window_s:
 
         raise GearsRunError(f"gears bench: {why}")
     t0 = time.perf_counter()
-    report = {"machine": {"cpu": _cpu(), "cores": os.cpu_count(), "python": platform.python_version(),
+    report = {"machine": {"cpu": _cpu(), "cores": os.cpu_count(),
+                          "python": platform.python_version(),
                           "kernel": str(native.library_path())},
               "repeats": repeats, "quick": quick, "targets": TARGETS}
     say("gears bench: 1-2. accuracy ladder and solve_ivp at the same accuracy")
@@ -451,8 +453,9 @@ def markdown(r: dict) -> str:
     vs, lin, acc = r["against_python"], r["linear_rotor"], r["accuracy"]
     ivp = acc["solve_ivp_at_same_accuracy"]
     py = vs["engines"]["python"]
+    quick = "; QUICK: not a measurement" if r["quick"] else ""
     lines = [f"GEARS native engine benchmark ({r['machine']['cpu']}, {r['machine']['cores']} "
-             f"cores; medians of {r['repeats']} runs{'; QUICK: not a measurement' if r['quick'] else ''})",
+             f"cores; medians of {r['repeats']} runs{quick})",
              "", "| figure | value | target |", "|---|---|---|",
              f"| coupled grinder {r['grinder']['t_end_s']:g} s start-up at dt = "
              f"{r['grinder']['recommended_dt_s']:g} s ({r['grinder']['modes']} modes, "

@@ -46,7 +46,7 @@ import inspect
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
@@ -478,7 +478,6 @@ class Plan:
     gamma: float
     rtol: float
     max_iterations: int
-    keep: list = field(default_factory=list)
 
     def run(self, t_end: float, dt: float, max_halvings: int = 8, sample_interval: float = 0.0,
             state_interval: float = 0.0, q0=None, v0=None, t0: float = 0.0,

@@ -1186,7 +1186,8 @@ struct Run {
       }
     }
     // column-major: each signal's samples are contiguous
-    for (int j = 0; j < sp.n_signals; ++j) sp.sig_out[(size_t)j * sp.sig_cap + st.n_samples] = out[j];
+    for (int j = 0; j < sp.n_signals; ++j)
+      sp.sig_out[(size_t)j * sp.sig_cap + st.n_samples] = out[j];
     ++st.n_samples;
   }
 
@@ -1424,7 +1425,10 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
         e.motor.omega_0 = D[1];
         e.motor.f_mains = D[2];
         e.motor.t_on = D[3];
-        if (e.motor.law == 1 && e.motor.n < 1) { err = "motor table without entries"; return false; }
+        if (e.motor.law == 1 && e.motor.n < 1) {
+          err = "motor table without entries";
+          return false;
+        }
         break;
       case GK_GYRO:
         e.g_ptr = sp.ipool + I[1];
@@ -1477,7 +1481,10 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
       case GK_SIG_TIME: case GK_SIG_ITER: case GK_SIG_MEAN_V: case GK_SIG_ROW: cols += 1; break;
       case GK_SIG_BEARING: cols += 4; break;
       case GK_SIG_ELEMENT: {
-        if (op.i[1] < 0 || op.i[1] >= sp.n_nl) { err = "signal of an unknown element"; return false; }
+        if (op.i[1] < 0 || op.i[1] >= sp.n_nl) {
+          err = "signal of an unknown element";
+          return false;
+        }
         int kind = R.nl[op.i[1]].kind;
         cols += kind == GK_GEAR ? 8 : (kind == GK_BILINEAR ? 4 : 1);
         break;
