@@ -17,11 +17,16 @@ round-off. A residual entry that is pure cancellation noise is floored by
 NewmarkStepper._roundoff (64 eps times the linear terms' sizes), and such noise sits
 within 1 % of that floor at a few steps per thousand (the nonlinear forces' own round-off
 is not in the floor). Where that entry alone decides the Abaqus-style correction test, any
-other summation order (another BLAS, another CPU, the native fast mode) takes one
-iteration more or less at that step (jeffcott at t = 39.4 ms with an earlier ordering of
-the kernel's sums: 3 against 4). The motion changes by the last correction only (1e-14
-relative); the recorded ``iterations`` differs by one. The fast mode's windows below are
-free of such steps; ``native-exact`` cannot have them.
+other summation order takes one iteration more or less at that step. The Python engine
+itself does so: with its M, C, K stored in Fortran order (numpy then calls dgemv 'N'
+instead of 'T'), it differs from itself in the iteration count at 2 of 5000 steps of
+jeffcott (t = 25.2 and 39.4 ms) and at 364 of the 25,000 samples of the coupled grinder's
+first 0.5 s, the first at t = 137.1 ms; the native fast mode differs from it at 400, the
+first at the same 137.1 ms. The motion changes by the last correction only (1e-14
+relative at that step; the signals stay within 1e-9 for a few tenths of a second, and over
+the grinder's whole 2 s start-up within 6e-8 of their peaks, the summary figures to six
+digits). The fast mode's windows below end before the first such step; native-exact
+cannot have them.
 
 The kernel is the one in build/ (./gears builds it); when it is missing the test builds
 it in a temporary folder with CMake, and skips only when there is no compiler.
@@ -148,6 +153,18 @@ def test_grinder_rigid_first_impacts_match_python(engine):
     assert_same_run(py, ps, nat, ns)
     assert np.max(np.abs(py.signals["bevel_impact_force_N"])) > 10.0
     assert ps.factorizations >= 2          # more than one contact state met
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_grinder_rigid_with_the_papers_backlash_sensitivity_matches_python(engine):
+    """grinder-rigid with the paper's single n_B (penetration rows differ from the force
+    rows: an unsymmetric contact tangent, u w^T with u != w) and contact damping, 20 ms."""
+    base = load_scene("grinder-rigid")
+    gear = dataclasses.replace(base.gears[0], backlash_sensitivity=(0.0, 0.3, 1.0),
+                               contact_damping_N_s_per_m=20.0)
+    scene = short(dataclasses.replace(base, gears=(gear,)), 0.02)
+    (py, ps), (nat, ns) = both(scene, engine=engine)
+    assert_same_run(py, ps, nat, ns)
 
 
 @pytest.mark.parametrize("engine", ENGINES)
