@@ -142,9 +142,14 @@ _LIB = None
 
 
 def library_path() -> Path:
-    """Where the kernel is looked for: $GEARS_KERNEL_LIB, else build/ of this clone."""
+    """Where the kernel is looked for: $GEARS_KERNEL_LIB, else build/ of this clone, else
+    next to this module (where a regular `pip install` puts it, see setup.py)."""
     env = os.environ.get("GEARS_KERNEL_LIB")
-    return Path(env) if env else ROOT / "build" / LIBRARY
+    if env:
+        return Path(env)
+    here = ROOT / "build" / LIBRARY
+    installed = Path(__file__).resolve().parent / LIBRARY
+    return here if here.exists() or not installed.exists() else installed
 
 
 def load():
