@@ -41,3 +41,12 @@ def run_mpi(args, n: int = 2, cwd=None, timeout: float = 300) -> subprocess.Comp
                OPENBLAS_NUM_THREADS="1", PYTHONPATH=str(Path(__file__).resolve().parents[1]))
     return subprocess.run(["mpirun", "-n", str(n), *map(str, args)], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=timeout)
+
+
+def pvbatch_command(*args) -> list:
+    """pvbatch under xvfb-run on a display of its own: ``xvfb-run -a`` takes the first free
+    display from -n on, and its check is racy when two runs start at the same moment
+    (another test run, another job), so each process starts its search elsewhere."""
+    import os
+
+    return ["xvfb-run", "-a", "-n", str(100 + os.getpid() % 800), "pvbatch", *map(str, args)]

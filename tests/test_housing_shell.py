@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from .isolation import run_mpi
+from .isolation import run_mpi, pvbatch_command
 
 from housing.request import HousingInputError, Material, ModesRequest, Support, \
     from_housing_spec
@@ -611,7 +611,7 @@ def test_grinder_shell_modes_file_and_paraview(grinder_shell_modes, tmp_path):
     xdmf = export_modes_xdmf(back, tmp_path / "pv")
     png = tmp_path / "shell_mode7.png"
     f7 = float(back.frequencies_hz[6])
-    done = subprocess.run(["xvfb-run", "-a", "pvbatch", str(HERE / "paraview_shot.py"),
+    done = subprocess.run([*pvbatch_command(), str(HERE / "paraview_shot.py"),
                            str(xdmf), repr(f7), str(png)],
                           capture_output=True, text=True, timeout=300)
     out = dict(line.split(" ", 1) for line in done.stdout.splitlines() if " " in line)

@@ -12,7 +12,7 @@ import pytest
 from housing.export import export_modes_xdmf
 from housing.modes_file import ModesData, read_modes, write_modes
 
-from .isolation import run_mpi, run_without_fenicsx
+from .isolation import run_mpi, run_without_fenicsx, pvbatch_command
 
 HERE = Path(__file__).resolve().parent
 
@@ -80,7 +80,7 @@ def test_exported_modes_open_in_paraview_and_step_by_frequency(tmp_path):
             pytest.fail(f"{tool} is missing: ./gears test installs ParaView and xvfb")
     xdmf = export_modes_xdmf(block_modes(), tmp_path)
     png = tmp_path / "mode3.png"
-    done = subprocess.run(["xvfb-run", "-a", "pvbatch", str(HERE / "paraview_shot.py"),
+    done = subprocess.run([*pvbatch_command(), str(HERE / "paraview_shot.py"),
                            str(xdmf), "40.0", str(png)],
                           capture_output=True, text=True, timeout=300)
     out = dict(line.split(" ", 1) for line in done.stdout.splitlines() if " " in line)
@@ -133,7 +133,7 @@ def test_grinder_modes_from_cad_through_the_cli_to_paraview(tmp_path, capsys):
 
     assert main(["export", "modes", str(modes), "-o", str(tmp_path / "pv")]) == 0
     png = tmp_path / "mode7.png"
-    done = subprocess.run(["xvfb-run", "-a", "pvbatch", str(HERE / "paraview_shot.py"),
+    done = subprocess.run([*pvbatch_command(), str(HERE / "paraview_shot.py"),
                            str(tmp_path / "pv" / "modes.xdmf"), repr(data.frequencies_hz[6]),
                            str(png)], capture_output=True, text=True, timeout=300)
     out = dict(line.split(" ", 1) for line in done.stdout.splitlines() if " " in line)

@@ -8,7 +8,6 @@ shapes are made up: the export is a linear superposition, so any shapes check it
 from __future__ import annotations
 
 import dataclasses
-import os
 import shutil
 import subprocess
 import warnings
@@ -26,6 +25,8 @@ from coupling.run import run_scene, simulate
 from coupling.run_export import export_run, frame_times, window_within
 from coupling.scene import load_scene
 from housing.modes_file import write_modes
+
+from .isolation import pvbatch_command
 
 from .test_coupled import grinder_housing
 
@@ -318,10 +319,7 @@ def test_run_housing_opens_in_paraview_and_warps_at_the_last_frame(housed, tmp_p
     _, modes, result = housed
     export_run(result, modes, tmp_path, 2e-3)
     png = tmp_path / "last.png"
-    # xvfb-run -a takes the first free display from -n on; starting elsewhere than :99
-    # keeps clear of another xvfb-run started at the same moment (its check is racy).
-    display = str(100 + os.getpid() % 800)
-    done = subprocess.run(["xvfb-run", "-a", "-n", display, "pvbatch",
+    done = subprocess.run([*pvbatch_command(),
                            str(HERE / "paraview_shot.py"), str(tmp_path / "run_housing.xdmf"),
                            repr(T_END), str(png), "displacement_m"],
                           capture_output=True, text=True, timeout=300)
