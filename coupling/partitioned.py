@@ -70,7 +70,6 @@ class PartitionedStepper(NewmarkStepper):
         self.C_HX[:, self.H] -= self.Cb
         self.S = np.vstack([rows[:, self.H] for rows in lay.seat_rows.values()])
         self._housing_lu: dict = {}
-        self._rotor_lu: dict = {}
         self.interface_iterations = 0
         self.max_interface_seen = 0
         self.steps_taken = 0
@@ -96,22 +95,6 @@ class PartitionedStepper(NewmarkStepper):
         return (f_c + f_n)[self.H] - self.K_HX @ q1 - self.C_HX @ v1
 
     # -- the rotor's step with the seats prescribed -------------------------------------
-    def _rotor_factor(self, dt, states, terms):
-        key = (dt, states)
-        lu = self._rotor_lu.get(key)
-        if lu is None:
-            m, R = self.model, self.R
-            cC, cM = self.gamma / (self.beta * dt), 1.0 / (self.beta * dt * dt)
-            K_eff = (m.K + cC * m.C + cM * m.M)[np.ix_(R, R)]
-            for u, w, k, c in terms:
-                K_eff = K_eff + (k + cC * c) * np.outer(u[R], w[R])
-            lu = lu_factor(K_eff, check_finite=False)
-            if len(self._rotor_lu) > 256:
-                self._rotor_lu.clear()
-            self._rotor_lu[key] = lu
-            self.factorizations += 1
-        return lu
-
     def _rotor_step(self, s0: State, dt, delta):
         """Newton on the rotor rows with delta[H] held; returns (delta, forces, iterations)."""
         m, t1, R = self.model, s0.t + dt, self.R
@@ -132,7 +115,7 @@ class PartitionedStepper(NewmarkStepper):
                 break
             terms = [term for e in m.nonlinear for term in e.tangent()]
             correction = np.zeros_like(delta)
-            correction[R] = lu_solve(self._rotor_factor(dt, states, terms), r[R],
+            correction[R] = lu_solve(self._factor(dt, states, terms, rows=R), r[R],
                                      check_finite=False)
             delta = delta + correction
         raise StepFailure(f"the rotor's iteration did not converge in {self.max_iterations} "

@@ -176,7 +176,7 @@ class EventNewmarkStepper(NewmarkStepper):
                 if it == self.max_iterations:
                     break
                 terms = [term for e in m.nonlinear for term in e.tangent()]
-                key = (h, held)
+                key = (h, held, False)       # NewmarkStepper._factor's key
                 correction = lu_solve(self._factor(h, held, terms), r, check_finite=False)
                 delta = delta + correction
         finally:

@@ -70,8 +70,10 @@ class NewmarkStepper:
         """Increment for a1 = a0 (constant acceleration)."""
         return dt * s0.v + 0.5 * dt * dt * s0.a
 
-    def _factor(self, dt, states, tangent_terms):
-        key = (dt, states)
+    def _factor(self, dt, states, tangent_terms, rows=None):
+        """LU of K_eff for (dt, discrete states); ``rows``: only those rows and columns
+        (a partitioned solve that holds the other DOFs, coupling.partitioned)."""
+        key = (dt, states, rows is not None)
         lu = self._factors.get(key)
         if lu is None:
             m = self.model
@@ -80,6 +82,8 @@ class NewmarkStepper:
             K_eff = m.K + cC * m.C + cM * m.M
             for u, w, k, c in tangent_terms:
                 K_eff = K_eff + (k + cC * c) * np.outer(u, w)
+            if rows is not None:
+                K_eff = K_eff[np.ix_(rows, rows)]
             lu = lu_factor(K_eff, check_finite=False)
             if len(self._factors) > 256:      # many dt values (halvings) or states
                 self._factors.clear()
