@@ -188,6 +188,88 @@ def cmd_demo(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------- measure, compare
+def _mesh_info(args):
+    """Teeth and pitch radii for `gears measure`: a scene, else the pickups.json beside
+    the signals; options given override either (and alone must give all four)."""
+    from dataclasses import replace
+
+    from .measure import MeshInfo, mesh_info_from_json, mesh_info_from_scene
+
+    given = {k: getattr(args, k) for k in ("pinion_teeth", "gear_teeth", "pinion_radius_m",
+                                           "gear_radius_m", "backlash_m")
+             if getattr(args, k) is not None}
+    sidecar = Path(args.signals).parent / "pickups.json"
+    if args.scene:
+        from .scene import load_scene
+
+        info = mesh_info_from_scene(load_scene(args.scene), args.gear)
+    elif sidecar.is_file() and len(given) < 4:
+        info = mesh_info_from_json(sidecar)
+        _say(f"gears: teeth and pitch radii from {sidecar}")
+    else:
+        need = ("pinion_teeth", "gear_teeth", "pinion_radius_m", "gear_radius_m")
+        missing = [k for k in need if k not in given]
+        if missing:
+            raise GearsInputError(
+                f"{args.signals}: the teeth counts and pitch radii are needed: give --scene "
+                f"(and --gear), or " + ", ".join("--" + k.replace("_", "-") for k in missing))
+        info = MeshInfo(**given)
+        given = {}
+    return replace(info, **given)
+
+
+def cmd_measure(args) -> int:
+    from .measure import measure
+
+    info = _mesh_info(args)
+    out = Path(args.output)
+    _say(f"gears: measuring {args.signals}: pinion {info.pinion_teeth} teeth, r = "
+         f"{info.pinion_radius_m:g} m; gear {info.gear_teeth} teeth, r = "
+         f"{info.gear_radius_m:g} m; output in {out}/")
+    report = measure(args.signals, out, info, args.reference_m, plots=not args.no_plots,
+                     say=_say)
+    for member in ("pinion", "gear"):
+        r = report[member]
+        _say(f"  {member}: {r['tooth_passes']} tooth passes from {r['first_pass_s']:.6g} to "
+             f"{r['last_pass_s']:.6g} s, noise/amplitude {r['noise_to_amplitude']:.3g}, "
+             f"{len(r['dropped_pulses_repaired_s'])} dropped and "
+             f"{len(r['doubled_pulses_removed_s'])} doubled pulses repaired, "
+             f"{len(r['doubtful_tooth_periods_s'])} doubtful tooth periods")
+    if report["S_peak_to_peak_m"] is not None:
+        _say(f"  S known from {report['S_known_from_s']:.6g} to {report['S_known_to_s']:.6g} s, "
+             f"peak to peak {1e3 * report['S_peak_to_peak_m']:.4g} mm ({report['S_reference']})")
+    _say(f"gears: wrote {', '.join(report['files'])} to {out}/")
+    return 1 if report["warnings"] else 0
+
+
+def cmd_compare(args) -> int:
+    from .compare import compare
+
+    out = Path(args.output)
+    m = compare(args.result, args.measured, out, gear=args.gear, backlash_m=args.backlash_m,
+                accel_signal=args.accel_signal,
+                window_s=tuple(args.window_s) if args.window_s else None, say=_say)
+    _say(json_summary(m))
+    _say(f"gears: wrote {', '.join(m.get('files', []))} to {out}/")
+    return 0
+
+
+def json_summary(metrics: dict) -> str:
+    """The scalar metrics of `gears compare`, one per line."""
+    lines = []
+
+    def walk(prefix, d):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                walk(f"{prefix}{k}.", v)
+            elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                lines.append(f"  {prefix}{k:40s} {v:.6g}" if isinstance(v, float)
+                             else f"  {prefix}{k:40s} {v}")
+    walk("", metrics)
+    return "\n".join(lines)
+
+
 # ----------------------------------------------------------------------------- modes
 CAD_SUFFIXES = (".step", ".stp", ".iges", ".igs", ".brep", ".brp", ".geo")
 
@@ -523,6 +605,50 @@ def parser() -> argparse.ArgumentParser:
                                    "to pytest.")
     t.add_argument("pytest_args", nargs=argparse.REMAINDER, help="arguments for pytest")
     t.set_defaults(func=cmd_test)
+
+    me = sub.add_parser("measure", help="S(t) from two magnetic pickups",
+                        description="The paper's contrast experiment: turn two tooth-pass "
+                                    "pickup signals (CSV: time_s, pinion_V, gear_V[, "
+                                    "accel_m_per_s2]; or WAV: channels pinion, gear[, accel]) "
+                                    "into the members' angles, their speeds and the relative "
+                                    "displacement S(t) on the pinion's pitch circle "
+                                    "(measured.h5, measure.json, PNG plots). Teeth and pitch "
+                                    "radii from --scene, from options, or from the "
+                                    "pickups.json `gears run` writes beside synthetic pickups. "
+                                    "Exit 1 when the result carries warnings.")
+    me.add_argument("signals", help="pickup signals: .csv or .wav")
+    me.add_argument("-o", "--output", default="results/measure", help="output folder")
+    me.add_argument("--scene", help="scene file or built-in name with the gear mesh")
+    me.add_argument("--gear", help="the gear mesh of the scene (when it has several)")
+    me.add_argument("--pinion-teeth", type=int)
+    me.add_argument("--gear-teeth", type=int)
+    me.add_argument("--pinion-radius-m", type=float, help="pinion pitch radius [m]")
+    me.add_argument("--gear-radius-m", type=float, help="gear pitch radius [m]")
+    me.add_argument("--backlash-m", type=float, help="B0 [m], for the plot's levels")
+    me.add_argument("--reference-m", type=float,
+                    help="the mean level of S [m] (default: its mean is removed)")
+    me.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    me.set_defaults(func=cmd_measure)
+
+    co = sub.add_parser("compare", help="a measurement against a simulated run",
+                        description="Overlay S(t) with the +-B0 levels and the housing "
+                                    "acceleration with its spectrum, on a common time base, "
+                                    "and the metrics: RMS difference of S, impacts per "
+                                    "revolution, time in contact, peak-to-peak of S "
+                                    "(compare.json, PNG plots). RESULT: a `gears run` folder "
+                                    "or result.h5; MEASURED: a `gears measure` folder or "
+                                    "measured.h5.")
+    co.add_argument("result", help="run folder or result.h5")
+    co.add_argument("measured", help="measure folder or measured.h5")
+    co.add_argument("-o", "--output", default="results/compare", help="output folder")
+    co.add_argument("--gear", help="the gear mesh (when the run has several)")
+    co.add_argument("--backlash-m", type=float, help="B0 [m] (default from the run)")
+    co.add_argument("--accel-signal", help="the run's signal compared with the "
+                                           "accelerometer (default the first housing "
+                                           "sensor's y acceleration)")
+    co.add_argument("--window-s", type=float, nargs=2, metavar=("T0", "T1"),
+                    help="[start, end] of the comparison [s] (default the overlap)")
+    co.set_defaults(func=cmd_compare)
 
     m = sub.add_parser("modes", help="compute housing modes from CAD (gmsh, dolfinx, SLEPc)",
                        description="Mesh the housing CAD, assemble it and extract its modes "

@@ -23,6 +23,7 @@ import numpy as np
 
 from .errors import GearsInputError
 
+PASSES = 2                         # estimates of the phase: the second follows a start-up's speed changes
 MIN_SAMPLES_PER_TOOTH = 8          # below this, crossing times are not trustworthy
 
 
@@ -38,20 +39,30 @@ def synthesize(t, angle, teeth: int, amplitude: float = 1.0, noise: float = 0.0,
 
 @dataclass
 class PickupAngle:
-    """A member's angle from its pickup: tooth-pass times and the angle at them."""
+    """A member's angle from its pickup: the tooth passes, and the angle at every sample.
+
+    ``angle_samples`` [rad] at the signal's times ``sample_times`` [s] is the tooth-pass
+    angle refined by the waveform's phase between passes; NaN before the first and after
+    the last pass and over the ``unknown`` intervals."""
 
     pass_times: np.ndarray             # [s]
     pass_angles: np.ndarray            # [rad], 2 pi / N apart
     dropped: list = field(default_factory=list)     # times [s] of repaired missing passes
     doubled: list = field(default_factory=list)     # times [s] of removed extra passes
+    unknown: list = field(default_factory=list)     # (start, end) [s]: angle not trusted
+    sample_times: np.ndarray | None = None
+    angle_samples: np.ndarray | None = None
+    noise_ratio: float = 0.0           # noise std / waveform amplitude, estimated
+    amplitude: float = 0.0             # waveform amplitude [V], median over the teeth
 
     def angle(self, t) -> np.ndarray:
-        """Angle [rad] at times ``t``, NaN outside the first and last tooth pass."""
+        """Angle [rad] at times ``t`` [s], NaN where it is not known."""
+        t = np.asarray(t, float)
+        if self.angle_samples is not None:
+            return np.interp(t, self.sample_times, self.angle_samples, left=np.nan,
+                             right=np.nan)
         from scipy.interpolate import CubicSpline
 
-        t = np.asarray(t, float)
-        # A cubic through the tooth passes: the angle's error between passes falls from
-        # theta'' T^2 / 8 (linear) to the fourth order in the tooth period T.
         out = CubicSpline(self.pass_times, self.pass_angles)(t)
         out[(t < self.pass_times[0]) | (t > self.pass_times[-1])] = np.nan
         return out
@@ -62,28 +73,37 @@ class PickupAngle:
         return 0.5 * (self.pass_times[1:] + self.pass_times[:-1]), np.diff(self.pass_angles) / dt
 
 
-def _crossings(t, u, hysteresis):
-    """Upward zero crossings, each confirmed by the signal having been below -hysteresis
-    since the previous one (noise cannot make a crossing twice)."""
-    armed, idx = False, []
-    for i in range(1, len(u)):
-        if u[i - 1] < -hysteresis:
-            armed = True
-        if armed and u[i - 1] < 0.0 <= u[i]:
+def _schmitt(u, hysteresis, rising=True):
+    """Indices i of zero crossings between samples i-1 and i (upward, or downward when
+    ``rising`` is False), each confirmed by the signal having been beyond -hysteresis
+    (+hysteresis) since the previous one: noise cannot make a crossing twice."""
+    v = u if rising else -u
+    arm_at = np.flatnonzero(v < -hysteresis)
+    cand = np.flatnonzero((v[:-1] < 0.0) & (v[1:] >= 0.0)) + 1
+    if len(arm_at) == 0:
+        return np.zeros(0, int)
+    recent = np.searchsorted(arm_at, cand, side="left") - 1      # last arming before each
+    idx, prev = [], -1
+    for i, r in zip(cand, recent):
+        if r >= 0 and arm_at[r] > prev:
             idx.append(i)
-            armed = False
+            prev = i - 1
     return np.array(idx, int)
 
 
+def _root(t, u, i):
+    """The crossing time between samples i-1 and i, linearly interpolated [s]."""
+    return t[i - 1] - u[i - 1] * (t[i] - t[i - 1]) / (u[i] - u[i - 1])
+
+
 def _refine(t, u, i, half_window):
-    """Root of the straight line fitted to the samples within ``half_window`` [s] of the
-    crossing between samples i-1 and i."""
-    t0 = t[i - 1] - u[i - 1] * (t[i] - t[i - 1]) / (u[i] - u[i - 1])
+    """Root of the cubic fitted to the samples within ``half_window`` [s] of the upward
+    crossing between samples i-1 and i: over a quarter of a tooth period the waveform is
+    visibly curved, and a straight line fitted off-centre would be biased."""
+    t0 = _root(t, u, i)
     lo, hi = np.searchsorted(t, [t0 - half_window, t0 + half_window])
     if hi - lo < 5:
         return t0
-    # A cubic, not a line: over a quarter of a tooth period the waveform is visibly
-    # curved, and a line fitted to a window not centred on the root is biased.
     x = (t[lo:hi] - t0) / half_window
     c = np.polyfit(x, u[lo:hi], 3)
     dc = np.polyder(c)
@@ -96,39 +116,65 @@ def _refine(t, u, i, half_window):
     return t0 + r * half_window if abs(r) < 1.0 else t0
 
 
-def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None) -> PickupAngle:
-    """The member's angle from its pickup signal ``u`` [V] sampled at ``t`` [s]."""
+def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
+                 refine: bool = True) -> PickupAngle:
+    """The member's angle from its pickup signal ``u`` [V] sampled at ``t`` [s].
+
+    Tooth passes are the upward zero crossings (hysteresis 0.3 of the amplitude); between
+    them, unless ``refine`` is False, the waveform's phase refines the angle at every
+    sample (:func:`_phase_refinement`). Repairs and doubtful stretches are reported through
+    ``say`` and kept in the result; what cannot be told apart is an error."""
     t, u = np.asarray(t, float), np.asarray(u, float)
-    if len(t) < 16 or np.any(np.diff(t) <= 0):
+    if len(t) < 16 or len(u) != len(t) or np.any(np.diff(t) <= 0):
         raise GearsInputError(f"{name}: expected at least 16 samples at increasing times")
+    bad = ~np.isfinite(u)
+    if bad.any():
+        raise GearsInputError(f"{name}: the signal is not a number at t = "
+                              f"{t[np.argmax(bad)]:.6g} s ({int(bad.sum())} samples)")
     amplitude = np.percentile(np.abs(u), 95)
-    idx = _crossings(t, u, 0.3 * amplitude)
-    if len(idx) < 4:
+    hyst = 0.3 * amplitude
+    up = _schmitt(u, hyst)
+    if len(up) < 4 or amplitude == 0.0:
         raise GearsInputError(f"{name}: fewer than 4 tooth passes found (is the member "
                               "turning, and is this the pickup channel?)")
-    rough = t[idx - 1] - u[idx - 1] * (t[idx] - t[idx - 1]) / (u[idx] - u[idx - 1])
+    rough = np.array([_root(t, u, i) for i in up])
     fs = 1.0 / np.median(np.diff(t))
     samples_per_tooth = fs * np.median(np.diff(rough))
-    # The fastest tooth period in the record decides.
-    fastest = fs * np.percentile(np.diff(rough), 2)
+    fastest = fs * np.percentile(np.diff(rough), 2)       # the fastest tooth period decides
     if fastest < MIN_SAMPLES_PER_TOOTH:
         raise GearsInputError(
-            f"{name}: the sample rate {fs:.4g} Hz gives {fastest:.2g} samples per tooth period "
-            f"at the highest tooth-pass frequency ({fs / fastest:.4g} Hz); at least "
-            f"{MIN_SAMPLES_PER_TOOTH} are needed: sample at {MIN_SAMPLES_PER_TOOTH * fs / fastest:.4g} Hz "
-            "or more")
-    # Local tooth interval: the median of the neighbouring intervals.
-    times = np.array([_refine(t, u, i, 0.125 / fs * samples_per_tooth) for i in idx])
-    times, dropped, doubled = _repair(times, name)
-    if say and (dropped or doubled):
-        say(f"{name}: repaired {len(dropped)} dropped and {len(doubled)} doubled tooth "
-            "passes (times in the report)")
+            f"{name}: the sample rate {fs:.4g} Hz gives {fastest:.2g} samples per tooth "
+            f"period at the highest tooth-pass frequency ({fs / fastest:.4g} Hz); at least "
+            f"{MIN_SAMPLES_PER_TOOTH} are needed: sample at "
+            f"{MIN_SAMPLES_PER_TOOTH * fs / fastest:.4g} Hz or more")
+    half_window = 0.125 / fs * samples_per_tooth
+    times = np.array([_refine(t, u, i, half_window) for i in up])
+    down = np.array([_refine(t, -u, i, half_window) for i in _schmitt(u, hyst, rising=False)])
+    times, dropped, doubled = _repair(times, down, name)
     angles = 2 * np.pi / teeth * np.arange(len(times))
-    return PickupAngle(times, angles, dropped, doubled)
+    out = PickupAngle(times, angles, dropped, doubled)
+    out.unknown = _weak_teeth(t, u, times, dropped)
+    if refine:
+        _phase_refinement(t, u, teeth, out, down)
+    if say:
+        if dropped or doubled:
+            say(f"{name}: repaired {len(dropped)} dropped and {len(doubled)} doubled tooth "
+                "passes (times in the report)")
+        if out.unknown:
+            a, b = out.unknown[0]
+            say(f"{name}: {len(out.unknown)} tooth periods with a weak or one-sided waveform "
+                "(a standstill, a reversal or a bad tooth: a pickup cannot see the "
+                f"direction), the first from {a:.6g} to {b:.6g} s; the angle is left unknown "
+                "there, and the count after them may be off by whole teeth")
+    return out
 
 
-def _repair(times, name):
-    """Fill single missing passes and drop extra ones; refuse what is not clear."""
+def _repair(times, down, name):
+    """Fill single missing passes and drop extra ones; refuse what is not clear.
+
+    An interval much longer than its neighbours is either a member that slowed down (the
+    waveform is one whole period, stretched: its one downward crossing near the middle)
+    or a missing pass (two downward crossings, or one far from the middle)."""
     dropped, doubled = [], []
     out = [times[0]]
     k = 1
@@ -138,13 +184,19 @@ def _repair(times, name):
         before = np.diff(out[-4:]) if len(out) > 1 else np.zeros(0)
         after = np.diff(times[k:k + 4])
         near = np.concatenate([before, after])
-        local = np.median(near) if len(near) else times[k] - out[-1]
         gap = times[k] - out[-1]
+        local = np.median(near) if len(near) else gap
         ratio = gap / local
-        if 1.6 < ratio < 2.4:                      # one pass missing: put it halfway
-            out.append(out[-1] + 0.5 * gap)
-            dropped.append(float(out[-1]))
-            continue                               # re-check times[k] against it
+        if ratio > 1.6:
+            inside = down[(down > out[-1]) & (down < times[k])]
+            if len(inside) == 1 and 0.3 < (inside[0] - out[-1]) / gap < 0.7:
+                out.append(times[k])               # a real slow-down: keep it
+                k += 1
+                continue
+            if ratio < 2.4:                        # one pass missing: put it halfway
+                out.append(out[-1] + 0.5 * gap)
+                dropped.append(float(out[-1]))
+                continue                           # re-check times[k] against it
         if ratio < 0.6:                            # an extra pass: keep the regular one
             nxt = times[k + 1] - out[-1] if k + 1 < len(times) else local
             if 0.6 < nxt / local < 1.4:            # skipping times[k] restores the rhythm
@@ -161,6 +213,184 @@ def _repair(times, name):
     return np.array(out), dropped, doubled
 
 
+def _weak_teeth(t, u, times, repaired=()):
+    """Tooth periods whose crest or trough stays under 0.6 of the neighbours' amplitude:
+    there the member stood still or turned back (or a tooth is bad), so the waveform's
+    phase is not the angle. Periods next to a repaired pass are not counted (the repair
+    is reported as such). Returns (start, end) intervals [s]."""
+    n = len(times) - 1
+    k = np.searchsorted(times, t, side="right") - 1
+    inside = (k >= 0) & (k < n)
+    crest, trough = np.full(n, -np.inf), np.full(n, np.inf)
+    np.maximum.at(crest, k[inside], u[inside])
+    np.minimum.at(trough, k[inside], u[inside])
+    size = np.minimum(crest, -trough)
+    ref = np.array([np.median(size[max(0, i - 5):i + 6]) for i in range(n)])
+    skip = set()
+    for a in repaired:
+        j = int(np.searchsorted(times, a))
+        skip |= {j - 1, j}
+    return [(float(times[i]), float(times[i + 1])) for i in np.flatnonzero(size < 0.6 * ref)
+            if i not in skip]
+
+
+def _extremum(t, u, i0, i1, sign):
+    """Time [s] of the crest (sign +1) or trough (-1) of u between samples i0 and i1: the
+    vertex of a parabola fitted to the samples above 0.8 of the extreme value (so that
+    noise does not decide it the way the largest sample alone would)."""
+    seg = sign * u[i0:i1]
+    top = seg.max()
+    near = np.flatnonzero(seg > 0.8 * top)
+    j = int(np.argmax(seg))
+    if len(near) < 5:
+        return t[i0 + j], i0 + j
+    x = t[i0 + near] - t[i0 + j]
+    c2, c1, _ = np.polyfit(x, seg[near], 2)
+    if c2 >= 0:
+        return t[i0 + j], i0 + j
+    tc = t[i0 + j] - c1 / (2 * c2)
+    if not t[i0 + near[0]] <= tc <= t[i0 + near[-1]]:
+        return t[i0 + j], i0 + j
+    return tc, i0 + int(np.searchsorted(t[i0:i1], tc))
+
+
+def _phase_refinement(t, u, teeth, p: PickupAngle, down) -> None:
+    """The angle at every sample, from the waveform's own phase, u = A sin(N phi).
+
+    Each tooth period whose waveform is one clean period (one downward crossing between
+    its two passes) has four monotonic quarters: pass, crest, downward crossing, trough,
+    next pass, where N phi is 0, pi/2, pi, 3 pi/2 and 2 pi (mod 2 pi). A monotone cubic
+    (PCHIP) through these four points per tooth is the smooth phase; it follows the speed
+    changes within a tooth (a start-up's impacts). On each quarter, arcsin(u / A) gives
+    the phase of every sample; its error is noise / (A cos N phi), so its departures from
+    the smooth phase are averaged with weights cos^2 over a fixed fraction of a tooth
+    period, wider the noisier the signal (noise estimated from the residual). A is a
+    least-squares fit over each tooth period (unbiased by noise; a pickup whose amplitude
+    follows the speed is handled too). Repaired and weak teeth keep the smooth phase
+    through their passes alone."""
+    from scipy.interpolate import PchipInterpolator
+
+    times, n = p.pass_times, len(p.pass_times) - 1
+    first, last = np.searchsorted(t, [times[0], times[-1]], side="left")
+    tt, uu = t[first:last], u[first:last]
+    k = np.minimum(np.searchsorted(times, tt, side="right") - 1, n - 1)
+    # The downward crossing of each tooth period, where there is exactly one.
+    j = np.searchsorted(times, down, side="right") - 1
+    ok = (j >= 0) & (j < n)
+    count = np.bincount(j[ok], minlength=n)
+    single = ok.copy()
+    single[ok] = count[j[ok]] == 1
+    mid = np.full(n, np.nan)
+    mid[j[single]] = down[single]
+    clean = np.isfinite(mid)
+    for a in p.dropped + p.doubled:
+        i = int(np.searchsorted(times, a))
+        clean[max(i - 1, 0):i + 1] = False
+    for a, b in p.unknown:
+        clean[(times[:-1] >= a) & (times[:-1] < b)] = False
+    # The quarter points of the clean teeth.
+    starts = np.searchsorted(tt, times)
+    quarters = []                           # (tooth, i0, crest, mid, trough, i1) indices
+    anchor_t, anchor_ph = list(times), list(2 * np.pi * np.arange(len(times)))
+    for i in np.flatnonzero(clean):
+        i0, i1 = starts[i], starts[i + 1]
+        im = int(np.searchsorted(tt, mid[i]))
+        if not i0 < im < i1:
+            clean[i] = False
+            continue
+        tc, ic = _extremum(tt, uu, i0, im, +1)
+        tr, it = _extremum(tt, uu, im, i1, -1)
+        quarters.append((i, i0, ic, im, it, i1))
+        anchor_t.append(mid[i])
+        anchor_ph.append(2 * np.pi * i + np.pi)
+    anchor_t, anchor_ph = np.array(anchor_t), np.array(anchor_ph)
+    order = np.argsort(anchor_ph)
+    anchor_t, anchor_ph = anchor_t[order], anchor_ph[order]
+    keep = np.concatenate([[True], np.diff(anchor_t) > 0])     # a monotone time axis
+    phase_s = PchipInterpolator(anchor_t[keep], anchor_ph[keep])(tt)
+    # Amplitude per tooth period, by least squares on the smooth phase.
+    sn, cs = np.sin(phase_s), np.cos(phase_s)
+    ss, cc, sc = (np.bincount(k, x, n) for x in (sn * sn, cs * cs, sn * cs))
+    us, uc = np.bincount(k, uu * sn, n), np.bincount(k, uu * cs, n)
+    det = ss * cc - sc * sc
+    with np.errstate(invalid="ignore", divide="ignore"):
+        amp = np.hypot((us * cc - uc * sc) / det, (uc * ss - us * sc) / det)
+    amp = np.where(np.isfinite(amp), amp, np.nanmedian(amp))
+    amp = np.array([np.median(amp[max(0, i - 2):i + 3]) for i in range(n)])
+    A = amp[k]
+    # The raw phase on each clean tooth's quarters, and its weight.
+    asin = np.arcsin(np.clip(uu / A, -1.0, 1.0))
+    raw = phase_s.copy()
+    usable = np.zeros(len(tt), bool)
+    for i, i0, ic, im, it, i1 in quarters:
+        base = 2 * np.pi * i
+        raw[i0:ic] = base + asin[i0:ic]
+        raw[ic:it] = base + np.pi - asin[ic:it]
+        raw[it:i1] = base + 2 * np.pi + asin[it:i1]
+        usable[i0:i1] = True
+    w = np.where(usable, np.cos(raw) ** 2, 0.0)
+
+    def nearest_branch(reference):
+        """The raw phase on the branch of arcsin nearest ``reference``: once the estimate
+        is close, this is surer than the quarters, whose crest a noisy, lopsided lobe
+        (a member slowing down within the tooth) can misplace."""
+        b1 = asin + 2 * np.pi * np.round((reference - asin) / (2 * np.pi))
+        b2 = np.pi - asin + 2 * np.pi * np.round((reference - np.pi + asin) / (2 * np.pi))
+        r = np.where(np.abs(b1 - reference) <= np.abs(b2 - reference), b1, b2)
+        return np.where(usable, r, reference)
+
+    period = np.diff(times)[k]
+
+    def smooth(reference, fraction):
+        """reference + the weighted mean of the departures (raw - reference) over a box of
+        +- sqrt(3) fraction tooth periods in phase (the spread of a Gaussian of std
+        ``fraction``), by cumulative sums: the box follows the speed through a start-up."""
+        dev = raw - reference
+        wk = np.where(np.abs(dev) > 0.5, 0.0, w)        # a glitch, not the phase
+        cw = np.concatenate([[0.0], np.cumsum(wk)])
+        cp = np.concatenate([[0.0], np.cumsum(wk * dev)])
+        # Bounded in time as well, by the same fraction of the tooth's own period: where the
+        # member crawls, a window in phase alone would span a long time.
+        half = np.sqrt(3.0) * fraction
+        lo = np.maximum(np.searchsorted(phase_s, phase_s - half * 2 * np.pi, side="left"),
+                        np.searchsorted(tt, tt - half * period, side="left"))
+        hi = np.minimum(np.searchsorted(phase_s, phase_s + half * 2 * np.pi, side="right"),
+                        np.searchsorted(tt, tt + half * period, side="right"))
+        den = cw[hi] - cw[lo]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return reference + np.where(den > 1e-6 * (hi - lo), (cp[hi] - cp[lo]) / den, 0.0)
+
+    # The noise from the residual of a narrow pass; the median over the teeth, so that a
+    # few irregular ones do not pass for noise.
+    resid2 = (uu - A * np.sin(smooth(phase_s, 0.03))) ** 2
+    per_tooth = np.sqrt(np.bincount(k, resid2, n) / np.maximum(np.bincount(k, None, n), 1))
+    p.amplitude = float(np.median(amp))
+    p.noise_ratio = float(np.median(per_tooth[clean]) / p.amplitude) if clean.any() else 0.0
+    # Wider when noisier: on the grinder's start-up the window that keeps S closest grows
+    # from 0.03 tooth periods without noise to about 0.15 at 3 % noise.
+    fraction = float(np.clip(0.03 + 4.0 * p.noise_ratio, 0.03, 0.2))
+    phase = np.maximum.accumulate(smooth(phase_s, fraction))
+    # Twice: where the speed changes within a tooth (the first teeth of a start-up) the
+    # curve through the crossings is far off, and a box mean of the departures from it is
+    # biased. A monotone cubic through the first estimate at eighths of a tooth follows
+    # that change and is smooth; the departures from it are small.
+    for _ in range(PASSES - 1):
+        marks = np.arange(np.ceil(phase[0] / (np.pi / 4)), np.floor(phase[-1] / (np.pi / 4)) + 1)
+        marks = marks * np.pi / 4
+        tm = np.interp(marks, phase, tt)
+        keep = np.concatenate([[True], np.diff(tm) > 0])
+        if keep.sum() > 4:
+            raw = nearest_branch(phase)
+            w = np.where(usable, np.cos(raw) ** 2, 0.0)
+            phase = np.maximum.accumulate(
+                smooth(PchipInterpolator(tm[keep], marks[keep])(tt), fraction))
+    angle = np.full(len(t), np.nan)
+    angle[first:last] = phase / teeth
+    for a, b in p.unknown:
+        angle[(t >= a) & (t <= b)] = np.nan
+    p.sample_times, p.angle_samples = t, angle
+
+
 def relative_displacement(t, pinion: PickupAngle, gear: PickupAngle, r_p: float, r_g: float,
                           reference_m: float | None = None) -> np.ndarray:
     """S(t) [m] on the pinion's pitch circle, r_p phi_p - r_g phi_g, with its mean removed
@@ -171,45 +401,76 @@ def relative_displacement(t, pinion: PickupAngle, gear: PickupAngle, r_p: float,
 
 
 # ------------------------------------------------------------------ the simulated side
-class MeshAngles:
-    """Reporter of a gear mesh's member angles as its pickups see them [rad]:
-    phi_p = (c_p theta_p + E_p) / r_p and phi_g = (c_g theta_g + E_g) / r_g, with c the
-    pitch-circle lever of each member's rotation along the mesh tangent, so that
-    r_p phi_p - r_g phi_g is exactly the element's S. Recorded as
-    ``<gear>_pinion_pickup_angle_rad`` and ``<gear>_gear_pickup_angle_rad``."""
-
-    def __init__(self, gear):
-        self.gear, self.name = gear, f"{gear.name}_pickups"
-        lay_p, lay_g = gear.w_theta_p, gear.w_theta_g
-        self.r_p, self.r_g = gear.pair.r_p, gear.pair.r_g
-        # w_S = c_p w_theta_p - c_g w_theta_g (rotor.gear.GearImpact)
-        self.c_p = float(gear.w_S @ lay_p / (lay_p @ lay_p)) if lay_p.any() else 0.0
-        self.c_g = -float(gear.w_S @ lay_g / (lay_g @ lay_g)) if lay_g.any() else 0.0
-
-    def signals(self, t, q, v, a):
-        g = self.gear
-        Ep, _ = g.pair.error_p(g.w_theta_p @ q)
-        Eg, _ = g.pair.error_g(g.sigma_g * (g.w_theta_g @ q))
-        n = g.name
-        return {f"{n}_pinion_pickup_angle_rad": (self.c_p * (g.w_theta_p @ q) + Ep) / self.r_p,
-                f"{n}_gear_pickup_angle_rad": (self.c_g * (g.w_theta_g @ q) + Eg) / self.r_g}
+def rotation_names(gear: str) -> tuple[str, str]:
+    """The recorded rotations [rad] of a mesh's members in their meshing sense."""
+    return f"{gear}_pinion_rotation_rad", f"{gear}_gear_rotation_rad"
 
 
-def pickup_signals(result, gear: str, teeth_p: int, teeth_g: int, sample_rate_hz: float,
-                   noise_v: float = 0.0, seed: int = 0) -> dict:
-    """The two pickups' voltages [V] (and the housing accelerometer's lateral acceleration,
-    if recorded) at ``sample_rate_hz`` over the run, from the recorded mesh angles."""
+def rotation_probes(impact) -> list:
+    """Probes (name, row, 'displacement') of a GearImpact's member rotations in their
+    meshing sense, theta_p and sigma_g theta_g (rotor.gear): linear rows, so that both
+    engines record them like any probe."""
+    p, g = rotation_names(impact.name)
+    return [(p, np.asarray(impact.w_theta_p, float), "displacement"),
+            (g, impact.sigma_g * np.asarray(impact.w_theta_g, float), "displacement")]
+
+
+def tooth_errors(error, teeth: int, rotation) -> np.ndarray:
+    """Pitch error [m] of the teeth as a pickup sees them at ``rotation`` [rad]: the
+    member's error E sampled at its N tooth positions and interpolated linearly between
+    them. The element's E(theta) is the error of the tooth in mesh, which may jump
+    within a tooth pitch (the paper's sawtooth); a pickup sees tooth flanks only, so its
+    phase between two teeth is the interpolation."""
+    pitch = 2 * np.pi / teeth
+    table = np.array([error(k * pitch)[0] for k in range(teeth + 1)])
+    x = np.mod(np.asarray(rotation, float), 2 * np.pi) / pitch
+    k = np.minimum(x.astype(int), teeth - 1)
+    return table[k] + (x - k) * (table[k + 1] - table[k])
+
+
+def pickup_angles(result, pair) -> tuple[np.ndarray, np.ndarray]:
+    """Each member's angle [rad] as its pickup sees it, rotation + tooth error / r, from
+    the rotations a run recorded (:func:`rotation_probes`) and the GearPair ``pair``."""
+    name_p, name_g = rotation_names(pair.name)
+    th_p, th_g = result.signals[name_p], result.signals[name_g]
+    return (th_p + tooth_errors(pair.error_p, pair.pinion_teeth, th_p) / pair.r_p,
+            th_g + tooth_errors(pair.error_g, pair.gear_teeth, th_g) / pair.r_g)
+
+
+def pickup_signals(result, pair, sample_rate_hz: float, amplitude_v: float = 1.0,
+                   noise_v: float = 0.0, seed: int = 0, accel_signal: str | None = None) -> dict:
+    """The two pickups' voltages [V] at ``sample_rate_hz`` over the run (and the named
+    recorded acceleration as the accelerometer channel [m/s^2]): the members' angles are
+    interpolated from the recording by cubic splines (they are smooth: their second
+    derivative is the angular acceleration)."""
+    from scipy.interpolate import CubicSpline
+
     t = result.t
     ts = np.arange(t[0], t[-1], 1.0 / sample_rate_hz)
-    sig = result.signals
-    phi_p = np.interp(ts, t, sig[f"{gear}_pinion_pickup_angle_rad"])
-    phi_g = np.interp(ts, t, sig[f"{gear}_gear_pickup_angle_rad"])
-    out = {"time_s": ts, "pinion_V": synthesize(ts, phi_p, teeth_p, noise=noise_v, seed=seed),
-           "gear_V": synthesize(ts, phi_g, teeth_g, noise=noise_v, seed=seed + 1)}
-    acc = [k for k in sig if k.startswith("housing_") and k.endswith("_accel_y_m_per_s2")]
-    if acc:
-        out["accel_m_per_s2"] = np.interp(ts, t, sig[acc[0]])
+    phi_p, phi_g = pickup_angles(result, pair)
+    out = {"time_s": ts,
+           "pinion_V": synthesize(ts, CubicSpline(t, phi_p)(ts), pair.pinion_teeth,
+                                  amplitude_v, noise_v, seed),
+           "gear_V": synthesize(ts, CubicSpline(t, phi_g)(ts), pair.gear_teeth,
+                                amplitude_v, noise_v, seed + 1)}
+    if accel_signal:
+        out["accel_m_per_s2"] = np.interp(ts, t, result.signals[accel_signal])
     return out
+
+
+def write_signals(signals: dict, path) -> None:
+    """CSV with a header line, or WAV (32-bit float, one channel per signal after time)."""
+    from pathlib import Path
+
+    if Path(path).suffix.lower() == ".wav":
+        from scipy.io import wavfile
+
+        t = signals["time_s"]
+        rate = int(round(1.0 / np.median(np.diff(t))))
+        data = np.column_stack([signals[c] for c in signals if c != "time_s"])
+        wavfile.write(path, rate, data.astype(np.float32))
+        return
+    write_csv(signals, path)
 
 
 def write_csv(signals: dict, path) -> None:
@@ -249,3 +510,41 @@ def read_signals(path) -> dict:
         if need not in names:
             raise GearsInputError(f"{path}: expected a column {need!r} (it has {', '.join(names)})")
     return {n: data[:, i] for i, n in enumerate(names)}
+
+
+def write_run_pickups(scene, result, out_dir, say=None) -> list:
+    """Write the synthetic pickup signals of a run (scene key output.pickups) and their
+    description ``pickups.json`` (teeth, pitch radii, B0, sample rate, noise: what
+    `gears measure` needs to read them back) into ``out_dir``. Returns the files."""
+    import json
+    from pathlib import Path
+
+    from .build import build_elements
+
+    spec = scene.output.pickups
+    pair = next(e for e in build_elements(scene) if getattr(e, "name", None) == spec.gear
+                and hasattr(e, "pinion_teeth"))
+    accel = None
+    if scene.housing is not None and scene.housing.sensors:
+        sensor = spec.accelerometer or scene.housing.sensors[0].name
+        accel = f"housing_{sensor}_accel_{spec.accelerometer_axis}_m_per_s2"
+        if accel not in result.signals:
+            accel = None
+    signals = pickup_signals(result, pair, spec.sample_rate_Hz, spec.amplitude_V,
+                             spec.noise_V, spec.seed, accel)
+    path = Path(out_dir) / spec.file
+    write_signals(signals, path)
+    info = {"scene": scene.name, "gear": spec.gear, "file": spec.file,
+            "pinion_teeth": pair.pinion_teeth, "gear_teeth": pair.gear_teeth,
+            "pinion_radius_m": pair.r_p, "gear_radius_m": pair.r_g, "backlash_m": pair.B0,
+            "sample_rate_Hz": spec.sample_rate_Hz, "amplitude_V": spec.amplitude_V,
+            "noise_V": spec.noise_V, "seed": spec.seed,
+            "accelerometer": accel or "",
+            "waveform": "u = A sin(N phi) + noise, phi = rotation + tooth pitch error / r "
+                        "(errors sampled at the teeth, interpolated between them)"}
+    info_path = Path(out_dir) / "pickups.json"
+    info_path.write_text(json.dumps(info, indent=2) + "\n")
+    if say:
+        say(f"pickup signals: {path} ({len(signals['time_s'])} samples at "
+            f"{spec.sample_rate_Hz:.4g} Hz, noise {spec.noise_V:g} V)")
+    return [path, info_path]

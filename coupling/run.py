@@ -30,8 +30,36 @@ class RunOutput:
 
 
 def probes_of(scene: Scene, model):
-    return [(p.name, model.layout.local_dof_row(p.shaft, p.position_m, p.dof), p.quantity)
+    """The rows both engines record besides the elements' signals: the scene's probes, and
+    the member rotations that synthetic pickups need (coupling.pickups)."""
+    rows = [(p.name, model.layout.local_dof_row(p.shaft, p.position_m, p.dof), p.quantity)
             for p in scene.output.probes]
+    if scene.output.pickups is not None:
+        from .pickups import rotation_probes
+
+        rows += rotation_probes(gear_impact(model, scene.output.pickups.gear))
+    return rows
+
+
+def gear_impact(model, name: str):
+    """The model's gear impact element of that name (rotor.gear.GearImpact)."""
+    return next(e for e in model.nonlinear if hasattr(e, "pair") and e.name == name)
+
+
+def gear_meta(model) -> dict:
+    """Each mesh's B0, teeth and pitch radii, for result.h5: what `gears compare` and
+    `gears measure` need to read S without the scene."""
+    out = {}
+    for e in model.nonlinear:
+        pair = getattr(e, "pair", None)
+        if pair is None or not hasattr(pair, "pinion_teeth"):
+            continue
+        out.update({f"{e.name}_backlash_m": float(pair.B0),
+                    f"{e.name}_pinion_teeth": int(pair.pinion_teeth),
+                    f"{e.name}_gear_teeth": int(pair.gear_teeth),
+                    f"{e.name}_pinion_radius_m": float(pair.r_p),
+                    f"{e.name}_gear_radius_m": float(pair.r_g)})
+    return out
 
 
 def tell(message: str) -> None:
@@ -103,14 +131,16 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
             stats = recorder.run(plan, t_end or sv.t_end_s, dt or sv.dt_s, sv.max_halvings,
                                  scene.output, progress)
     except IntegrationError as exc:
-        meta = {"scene": scene.name, "status": "failed", "engine": engine_name(plan)}
+        meta = {"scene": scene.name, "status": "failed", "engine": engine_name(plan),
+                **gear_meta(model)}
         if modes_file is not None:
             meta["modes_file"] = str(Path(modes_file).resolve())
         result = recorder.result(meta)
         result.modes = modes
         raise GearsRunError(f"{scene.name}: the run stopped at t = {exc.t:.6g} s: {exc}",
                             partial=(result, exc.stats)) from None
-    meta = {"scene": scene.name, "status": "ok", "engine": engine_name(plan)}
+    meta = {"scene": scene.name, "status": "ok", "engine": engine_name(plan),
+            **gear_meta(model)}
     if modes is not None:
         meta.update(coupling=scene.housing.coupling, housing_modes=int(modes.n_modes),
                     housing_rigid_modes=int(modes.n_rigid_modes))
@@ -223,6 +253,10 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
                                 window, say=say)
         except GearsInputError as exc:          # the run's own files are written already
             say(f"the ParaView files of the run were not written: {exc}")
+    if scene.output.pickups is not None and len(result.t) > 3:
+        from .pickups import write_run_pickups
+
+        files += write_run_pickups(scene, result, out_dir, say)
     if failure is not None:
         failure.partial = RunOutput(result, summary, files)
         raise failure

@@ -384,6 +384,27 @@ class ProbeSpec:
 
 
 @dataclass(frozen=True)
+class PickupSpec:
+    """Synthetic magnetic pickups facing a mesh's pinion and gear (the paper's contrast
+    experiment): written as the signals the simulated motion would give (coupling.pickups)."""
+
+    gear: str = key("name of the gear mesh whose pinion and gear the pickups face")
+    sample_rate_Hz: float = key("sample rate of the pickup signals", unit="Hz",
+                                default=200e3, gt=0.0, plausible=(1e3, 1e7))
+    amplitude_V: float = key("amplitude of the tooth-pass waveform", unit="V", default=1.0,
+                             gt=0.0)
+    noise_V: float = key("standard deviation of the white noise added to each pickup",
+                         unit="V", default=0.0, ge=0.0)
+    seed: int = key("seed of the noise", default=0, ge=0)
+    accelerometer: str = key("housing sensor written as the accelerometer channel; default "
+                             "the first sensor (none without a housing)", default="")
+    accelerometer_axis: str = key("axis of the accelerometer channel (global frame)",
+                                  default="y", choices=("x", "y", "z"))
+    file: str = key("file name in the output folder (.csv, or .wav with 32-bit float "
+                    "channels pinion, gear, accelerometer)", default="pickups.csv")
+
+
+@dataclass(frozen=True)
 class OutputSpec:
     sample_interval_s: float = key("interval between recorded samples; 0 records every step",
                                    unit="s", default=0.0, ge=0.0)
@@ -402,6 +423,8 @@ class OutputSpec:
     paraview_window_s: Optional[tuple[float, ...]] = key(
         "[start, end] of the ParaView frames; default the zoom window, else the whole run",
         unit="s", default=None)
+    pickups: Optional[PickupSpec] = key("synthetic pickup signals written by the run",
+                                        default=None)
 
 
 @dataclass(frozen=True)
@@ -490,6 +513,20 @@ def _check_references(scene: Scene, file: str) -> None:
     if window is not None and (len(window) != 2 or window[1] <= window[0]):
         raise SceneError(file, "output.paraview_window_s", "[start, end] with end > start",
                          list(window))
+    pk = scene.output.pickups
+    if pk is not None:
+        gears = [g.name for g in scene.gears]
+        if pk.gear not in gears:
+            raise SceneError(file, "output.pickups.gear", "the name of a gear mesh: " +
+                             (", ".join(gears) or "(the scene has none)"), pk.gear)
+        if not pk.file.lower().endswith((".csv", ".wav")) or "/" in pk.file:
+            raise SceneError(file, "output.pickups.file", "a file name ending in .csv or .wav",
+                             pk.file)
+        sensors = [x.name for x in scene.housing.sensors] if scene.housing else []
+        if pk.accelerometer and pk.accelerometer not in sensors:
+            raise SceneError(file, "output.pickups.accelerometer", "the name of a housing "
+                             "sensor: " + (", ".join(sensors) or "(the scene has none)"),
+                             pk.accelerometer)
     h = scene.housing
     if h is not None and h.coupling in ("fixed-point", "aitken") and scene.solver.scheme != "newmark":
         raise SceneError(file, "housing.coupling", f"'condensed' with solver.scheme = "

@@ -1,0 +1,222 @@
+"""`gears measure`: the relative displacement S(t) from two magnetic pickups (the paper's
+contrast experiment), with the speed history and what the signals made doubtful.
+
+Input: a CSV (time_s, pinion_V, gear_V[, accel_m_per_s2]) or WAV file (channels pinion,
+gear[, accelerometer]); the teeth counts and pitch radii from a scene, from options, or
+from the ``pickups.json`` that `gears run` writes next to synthetic pickups. Output, in
+the folder given: measured.h5 (S, both angles and speeds at the sample times, NaN where
+unknown), measure.json (what was found, repaired and doubted), measured_S.png and
+measured_speed.png.
+
+Units: SI (s, m, rad, rad/s, V, m/s^2).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from .errors import GearsInputError
+from .pickups import PickupAngle, pickup_angle, read_signals, relative_displacement
+
+
+@dataclass(frozen=True)
+class MeshInfo:
+    """What turns two pickup angles into S: teeth counts and pitch radii [m]; B0 [m]
+    only for the plot's levels."""
+
+    pinion_teeth: int
+    gear_teeth: int
+    pinion_radius_m: float
+    gear_radius_m: float
+    backlash_m: Optional[float] = None
+    gear: str = ""
+
+    def check(self, where: str) -> None:
+        for name in ("pinion_teeth", "gear_teeth"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < 1:
+                raise GearsInputError(f"{where}: expected {name} a whole number >= 1, got {v!r}")
+        for name in ("pinion_radius_m", "gear_radius_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise GearsInputError(f"{where}: expected {name} > 0 [m], got {v!r}")
+
+
+def mesh_info_from_scene(scene, gear: str | None = None) -> MeshInfo:
+    """The mesh's teeth, pitch radii (module x teeth / 2) and B0 from a loaded scene."""
+    meshes = {g.name: g for g in scene.gears}
+    if not meshes:
+        raise GearsInputError(f"{scene.source}: expected a scene with a [[gears]] mesh")
+    if gear is None:
+        if len(meshes) > 1:
+            raise GearsInputError(f"{scene.source}: several gear meshes; choose one with "
+                                  f"--gear ({', '.join(meshes)})")
+        gear = next(iter(meshes))
+    if gear not in meshes:
+        raise GearsInputError(f"{scene.source}: no gear mesh {gear!r} (it has "
+                              f"{', '.join(meshes)})")
+    g = meshes[gear]
+    return MeshInfo(g.pinion.teeth, g.gear.teeth, g.module_m * g.pinion.teeth / 2,
+                    g.module_m * g.gear.teeth / 2, g.backlash_m, gear)
+
+
+def mesh_info_from_json(path: Path) -> MeshInfo:
+    """From the ``pickups.json`` that `gears run` writes beside synthetic pickups."""
+    try:
+        d = json.loads(Path(path).read_text())
+        info = MeshInfo(int(d["pinion_teeth"]), int(d["gear_teeth"]),
+                        float(d["pinion_radius_m"]), float(d["gear_radius_m"]),
+                        d.get("backlash_m"), d.get("gear", ""))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise GearsInputError(f"{path}: expected the pickups description written by "
+                              f"`gears run` (pinion_teeth, gear_teeth, pinion_radius_m, "
+                              f"gear_radius_m): {exc}") from None
+    info.check(str(path))
+    return info
+
+
+def _channel_report(p: PickupAngle, teeth: int) -> dict:
+    dt = np.diff(p.pass_times)
+    return {"teeth": teeth, "tooth_passes": int(len(p.pass_times)),
+            "first_pass_s": float(p.pass_times[0]), "last_pass_s": float(p.pass_times[-1]),
+            "dropped_pulses_repaired_s": p.dropped, "doubled_pulses_removed_s": p.doubled,
+            "doubtful_tooth_periods_s": [list(x) for x in p.unknown],
+            "amplitude_V": p.amplitude, "noise_to_amplitude": p.noise_ratio,
+            "fastest_tooth_period_s": float(dt.min()), "slowest_tooth_period_s": float(dt.max())}
+
+
+def _speed_at(t, p: PickupAngle) -> np.ndarray:
+    """Speed [rad/s] at the sample times: the mean over each tooth period, interpolated
+    between the periods' middles; NaN outside the passes."""
+    tm, w = p.speed()
+    return np.interp(t, tm, w, left=np.nan, right=np.nan)
+
+
+def _consistency(t, S, info: MeshInfo) -> list[str]:
+    """What S itself says is wrong: a drift (radii and teeth counts that do not make one
+    module), or a step of about one tooth pitch (a pass lost or added in one channel)."""
+    out = []
+    ok = np.isfinite(S)
+    if ok.sum() < 10:
+        return ["S is known at fewer than 10 samples"]
+    m_p = 2 * info.pinion_radius_m / info.pinion_teeth
+    m_g = 2 * info.gear_radius_m / info.gear_teeth
+    if abs(m_p - m_g) > 1e-3 * m_p:
+        out.append(f"the pitch radii and teeth counts give the pinion a module of {m_p:.6g} m "
+                   f"and the gear {m_g:.6g} m: S drifts by pi |m_p - m_g| per tooth pass; "
+                   "check the teeth counts and radii")
+    pitch = np.pi * m_p
+    jumps = np.flatnonzero(np.abs(np.diff(S[ok])) > 0.4 * pitch)
+    if len(jumps):
+        out.append(f"S steps by about one tooth pitch ({pitch:.4g} m) at t = "
+                   f"{t[ok][jumps[0]]:.6g} s ({len(jumps)} steps): a pass was lost or added "
+                   "in one channel; S after it is off by whole teeth")
+    return out
+
+
+def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = None,
+            plots: bool = True, say: Callable[[str], None] = print) -> dict:
+    """Turn the pickup signals in ``signals_path`` into S(t), the angles and the speeds;
+    write measured.h5, measure.json and the plots into ``out_dir``; return the report.
+
+    ``reference_m``: the mean level S is shifted to [m]; default: its mean removed."""
+    import h5py
+
+    signals_path = Path(signals_path)
+    info.check(str(signals_path))
+    sig = read_signals(signals_path)
+    t = np.asarray(sig["time_s"], float)
+    where = str(signals_path)
+    pinion = pickup_angle(t, sig["pinion_V"], info.pinion_teeth, f"{where}: pinion_V", say)
+    gear = pickup_angle(t, sig["gear_V"], info.gear_teeth, f"{where}: gear_V", say)
+    S = relative_displacement(t, pinion, gear, info.pinion_radius_m, info.gear_radius_m,
+                              reference_m)
+    warnings = _consistency(t, S, info)
+    for w in warnings:
+        say(f"{where}: warning: {w}")
+    known = np.isfinite(S)
+    fs = 1.0 / np.median(np.diff(t))
+    report = {
+        "source": str(signals_path), "samples": int(len(t)), "sample_rate_Hz": float(fs),
+        "duration_s": float(t[-1] - t[0]), "mesh": asdict(info),
+        "S_reference": "mean removed" if reference_m is None else f"mean at {reference_m} m",
+        "S_known_from_s": float(t[known][0]) if known.any() else None,
+        "S_known_to_s": float(t[known][-1]) if known.any() else None,
+        "S_peak_to_peak_m": float(np.ptp(S[known])) if known.any() else None,
+        "S_rms_m": float(np.sqrt(np.mean(S[known] ** 2))) if known.any() else None,
+        "pinion": _channel_report(pinion, info.pinion_teeth),
+        "gear": _channel_report(gear, info.gear_teeth),
+        "warnings": warnings,
+        "method": "tooth passes (upward zero crossings with hysteresis, cubic root fit), "
+                  "dropped/doubled pulses repaired when unambiguous, the angle between "
+                  "passes from the waveform's phase (coupling.pickups)",
+    }
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = [out_dir / "measured.h5", out_dir / "measure.json"]
+    with h5py.File(files[0], "w") as f:
+        data = {"time_s": (t, "s"), "S_m": (S, "m"),
+                "pinion_angle_rad": (pinion.angle(t), "rad"),
+                "gear_angle_rad": (gear.angle(t), "rad"),
+                "pinion_speed_rad_per_s": (_speed_at(t, pinion), "rad/s"),
+                "gear_speed_rad_per_s": (_speed_at(t, gear), "rad/s")}
+        if "accel_m_per_s2" in sig:
+            data["accel_m_per_s2"] = (np.asarray(sig["accel_m_per_s2"], float), "m/s^2")
+        for name, (values, unit) in data.items():
+            f.create_dataset(name, data=values, compression="gzip",
+                             compression_opts=4).attrs["unit"] = unit
+        for k, v in asdict(info).items():
+            if v is not None:
+                f.attrs[k] = v
+        f.attrs["reference"] = "mean" if reference_m is None else "level"
+        f.attrs["source"] = signals_path.name
+    if plots:
+        files += _plots(t, S, pinion, gear, info, out_dir)
+    report["files"] = [p.name for p in files]
+    files[1].write_text(json.dumps(report, indent=2) + "\n")
+    return report
+
+
+def _plots(t, S, pinion, gear, info: MeshInfo, out_dir: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    fig, ax = plt.subplots(figsize=(8, 3.6), dpi=110)
+    ok = np.isfinite(S)
+    ax.plot(t[ok], 1e3 * S[ok], lw=0.6, color="k", label="S from the pickups")
+    if info.backlash_m and ok.any():
+        # S is known up to its level: the band is drawn around the midrange of its travel.
+        c = 0.5 * (S[ok].max() + S[ok].min())
+        for level in (c + info.backlash_m, c - info.backlash_m):
+            ax.axhline(1e3 * level, color="tab:red", ls="--", lw=0.9)
+        ax.plot([], [], color="tab:red", ls="--", label="±B0 around the midrange")
+    ax.set_xlabel("Time (s)")
+    ax.set_ylabel("S (mm)")
+    ax.set_title("Relative displacement S, measured")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    files.append(out_dir / "measured_S.png")
+    fig.tight_layout()
+    fig.savefig(files[-1])
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(8, 3.6), dpi=110)
+    for p, label in ((pinion, "pinion"), (gear, "gear")):
+        tm, w = p.speed()
+        ax.plot(tm, w, lw=0.8, label=label)
+    ax.set_xlabel("Time (s)")
+    ax.set_ylabel("Speed (rad/s)")
+    ax.set_title("Speeds from the tooth passes")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    files.append(out_dir / "measured_speed.png")
+    fig.tight_layout()
+    fig.savefig(files[-1])
+    plt.close(fig)
+    return files
