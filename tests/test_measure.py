@@ -1,0 +1,211 @@
+"""The contrast experiment's loop: a simulated start-up writes its pickup signals,
+`gears measure` turns them back into S(t), and S matches the simulated S.
+
+The run: grinder-rigid (the paper's grinder on grounded bearings), 0.3 s from rest, so
+that the window holds the start-up (the first tooth passes at about 10 ms, the speed
+rising from 0 to 600 rad/s by 0.1 s) and running (0.1 to 0.29 s, 600 to 1130 rad/s,
+a rattle through the whole backlash at about 100 Hz).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from coupling.cli import main
+from coupling.measure import MeshInfo, measure
+from coupling.pickups import pickup_angle, pickup_angles, pickup_signals, relative_displacement
+from coupling.run import run_scene
+from coupling.scene import PickupSpec, load_scene
+from coupling.build import build_elements
+
+B0 = 0.29e-3                     # grinder-rigid's backlash [m]
+REALISTIC_NOISE_V = 0.01         # 1 % of the 1 V amplitude: a signal-to-noise ratio of 40 dB
+WINDOWS = {"start-up": (0.0, 0.1), "running": (0.1, 0.29)}
+
+
+def grinder_run(tmp_path, pitch_error_kind):
+    scene = load_scene("grinder-rigid")
+    g = scene.gears[0]
+    g = dataclasses.replace(g, pitch_error=dataclasses.replace(g.pitch_error,
+                                                               kind=pitch_error_kind))
+    scene = dataclasses.replace(
+        scene, gears=(g,), solver=dataclasses.replace(scene.solver, t_end_s=0.3),
+        output=dataclasses.replace(scene.output, paraview=False, state_interval_s=0.0,
+                                   pickups=PickupSpec(gear="bevel", noise_V=REALISTIC_NOISE_V)))
+    out = tmp_path / pitch_error_kind
+    run = run_scene(scene, out, plots=False, say=lambda m: None, engine="auto")
+    pair = next(e for e in build_elements(scene) if getattr(e, "name", "") == "bevel")
+    return run.result, pair, out
+
+
+@pytest.fixture(scope="module")
+def sinusoid_run(tmp_path_factory):
+    return grinder_run(tmp_path_factory.mktemp("measure"), "sinusoid")
+
+
+@pytest.fixture(scope="module")
+def sawtooth_run(tmp_path_factory):
+    return grinder_run(tmp_path_factory.mktemp("measure"), "paper")
+
+
+def rms_over_B0(t, S_measured, S_reference, window):
+    """RMS of the difference over the window where S is known, both means removed (the
+    pickups give S up to a constant), in units of B0."""
+    sel = (t >= window[0]) & (t <= window[1]) & np.isfinite(S_measured)
+    d = S_measured[sel] - S_reference[sel]
+    return float(np.sqrt(np.mean((d - d.mean()) ** 2)) / B0)
+
+
+def measured_S(result, pair, noise):
+    sig = pickup_signals(result, pair, 200e3, noise_v=noise, seed=7)
+    t = sig["time_s"]
+    p = pickup_angle(t, sig["pinion_V"], pair.pinion_teeth, "pinion")
+    g = pickup_angle(t, sig["gear_V"], pair.gear_teeth, "gear")
+    assert not (p.dropped or p.doubled or g.dropped or g.doubled or p.unknown or g.unknown)
+    return t, relative_displacement(t, p, g, pair.r_p, pair.r_g)
+
+
+@pytest.mark.parametrize("noise", [0.0, REALISTIC_NOISE_V])
+def test_round_trip_matches_the_simulated_S_within_2_percent_of_B0(sinusoid_run, noise):
+    """The issue's must-show: S from the synthetic pickups against the element's S,
+    within 2 % of B0 RMS over the start-up and the running window, without noise and at
+    1 % noise (40 dB). A once-per-revolution pitch error (smooth within a tooth: what a
+    pickup sees between teeth is what the element uses). Measured: 0.4 % and 0.3 % without
+    noise, 1.3 % and 1.1 % at 1 %."""
+    result, pair, _ = sinusoid_run
+    t, S = measured_S(result, pair, noise)
+    S_sim = np.interp(t, result.t, result.signals["bevel_S_m"])
+    for name, window in WINDOWS.items():
+        err = rms_over_B0(t, S, S_sim, window)
+        print(name, noise, err)
+        assert err < 0.02, (name, noise, err)
+    # S is known from the first tooth pass of both members on (about 11 ms).
+    first = t[np.isfinite(S)][0]
+    assert 0.005 < first < 0.02
+
+
+def test_the_paper_sawtooth_jump_is_below_what_a_pickup_resolves(sawtooth_run):
+    """With the paper's sawtooth pitch error E = e theta / 2 pi, the element's error jumps
+    from e back to 0 where a revolution ends, in the middle of a tooth pair's contact; a
+    pickup sees tooth flanks only, so between two teeth it sees the error interpolated.
+    The difference of the two S is, per member, a ramp from 0 to e over the last tooth
+    period of each revolution (std e sqrt(1/3N - 1/4N^2): 7.5 um for the pinion, 4.8 um
+    for the gear); both members start at their tooth 0, so every fifth pinion revolution
+    their ramps coincide. The std of the difference of the two closed-form ramps under
+    rigid kinematics (theta_g = theta_p 14/35) is 7.6 um = 2.6 % of B0; the run's within
+    10 % of it (the members' relative motion, S / r, shifts the ramps against each other;
+    measured 8.0 um). Against the S the pickups see, the round trip at 1 % noise holds 2 %
+    of B0 (measured 1.6 % and 1.2 %)."""
+    result, pair, _ = sawtooth_run
+    t, S = measured_S(result, pair, REALISTIC_NOISE_V)
+    phi_p, phi_g = pickup_angles(result, pair)
+    visible = pair.r_p * phi_p - pair.r_g * phi_g
+    element = result.signals["bevel_S_m"]
+    running = (result.t > 0.1) & (result.t < 0.29)
+    d = (element - visible)[running]
+    theta_p = np.linspace(0.0, 10 * np.pi, 200001)[:-1]        # five pinion revolutions
+
+    def ramp(theta, teeth, e=50e-6):
+        x = np.mod(theta, 2 * np.pi) / (2 * np.pi) * teeth
+        return np.where(x >= teeth - 1, e * (x - (teeth - 1)), 0.0)
+    expected = np.std(ramp(theta_p, 14) - ramp(theta_p * 14 / 35, 35))
+    assert np.std(d) == pytest.approx(expected, rel=0.1)
+    S_visible = np.interp(t, result.t, visible)
+    for name, window in WINDOWS.items():
+        err = rms_over_B0(t, S, S_visible, window)
+        print(name, err)
+        assert err < 0.02, (name, err)
+
+
+def test_gears_run_writes_pickups_that_gears_measure_reads_back(sinusoid_run, tmp_path):
+    """The loop through the files: `gears run` wrote pickups.csv and pickups.json (the
+    scene key output.pickups); `gears measure` finds the teeth and radii in pickups.json,
+    writes measured.h5, measure.json and plots, and its S matches the run's within 2 % of
+    B0 in the running window; its noise estimate is the scene's 1 % within 10 %; the speed
+    from the tooth passes matches the run's armature speed within 1 % at 0.2 s."""
+    import h5py
+
+    result, pair, run_dir = sinusoid_run
+    assert (run_dir / "pickups.csv").is_file()
+    info = json.loads((run_dir / "pickups.json").read_text())
+    assert info["pinion_teeth"] == 14 and info["gear_radius_m"] == pytest.approx(0.0175)
+    out = tmp_path / "measured"
+    assert main(["measure", str(run_dir / "pickups.csv"), "-o", str(out)]) == 0
+    for name in ("measured.h5", "measure.json", "measured_S.png", "measured_speed.png"):
+        assert (out / name).stat().st_size > 0
+    report = json.loads((out / "measure.json").read_text())
+    assert report["pinion"]["noise_to_amplitude"] == pytest.approx(REALISTIC_NOISE_V, rel=0.1)
+    assert report["warnings"] == []
+    with h5py.File(out / "measured.h5") as f:
+        t, S = f["time_s"][()], f["S_m"][()]
+        speed = f["pinion_speed_rad_per_s"][()]
+        assert f.attrs["reference"] == "mean"
+    S_sim = np.interp(t, result.t, result.signals["bevel_S_m"])
+    assert rms_over_B0(t, S, S_sim, WINDOWS["running"]) < 0.02
+    k = np.searchsorted(t, 0.2)
+    w_sim = np.interp(0.2, result.t, result.signals["speed_armature_rad_per_s"])
+    assert speed[k] == pytest.approx(w_sim, rel=0.01)
+
+
+def test_measure_needs_the_teeth_and_radii(tmp_path, capsys):
+    """Without a scene, options or pickups.json: exit 2 and an error that names the file
+    and the options to give."""
+    t = np.arange(0, 0.01, 1e-5)
+    path = tmp_path / "signals.csv"
+    np.savetxt(path, np.c_[t, np.sin(2e4 * t), np.sin(2e4 * t)], delimiter=",",
+               header="time_s,pinion_V,gear_V", comments="")
+    assert main(["measure", str(path), "-o", str(tmp_path / "m")]) == 2
+    err = capsys.readouterr().err
+    assert "signals.csv" in err and "--pinion-teeth" in err and "--scene" in err
+
+
+def test_measure_with_options_and_wav(tmp_path):
+    """A WAV file (float channels at its sample rate) with the teeth and radii as options:
+    two members in mesh at constant speed with a 50 um, 200 Hz relative wobble give that
+    S within 1 um (closed form)."""
+    from scipy.io import wavfile
+
+    fs, w = 100_000, 600.0
+    t = np.arange(0, 0.1, 1 / fs)
+    wobble = 50e-6 * np.sin(2 * np.pi * 200 * t)
+    phi_p = w * t + wobble / 0.007
+    phi_g = w * t * 14 / 35
+    wavfile.write(tmp_path / "pickups.wav", fs,
+                  np.c_[np.sin(14 * phi_p), np.sin(35 * phi_g)].astype(np.float32))
+    out = tmp_path / "m"
+    assert main(["measure", str(tmp_path / "pickups.wav"), "-o", str(out), "--pinion-teeth",
+                 "14", "--gear-teeth", "35", "--pinion-radius-m", "0.007",
+                 "--gear-radius-m", "0.0175", "--no-plots"]) == 0
+    import h5py
+
+    with h5py.File(out / "measured.h5") as f:
+        S, tt = f["S_m"][()], f["time_s"][()]
+    ok = np.isfinite(S)
+    err = S[ok] - (wobble[ok] - wobble[ok].mean())
+    assert np.abs(err - err.mean()).max() < 1e-6
+
+
+def test_radii_that_make_two_modules_are_a_warning(tmp_path, capsys):
+    """Pitch radii and teeth counts of two different modules make S drift by a tooth
+    pitch's share per pass: reported (exit 1, a warning naming both modules), not a
+    silent S."""
+    t = np.arange(0, 0.05, 1e-5)
+    path = tmp_path / "signals.csv"
+    np.savetxt(path, np.c_[t, np.sin(14 * 600 * t), np.sin(35 * 240 * t)], delimiter=",",
+               header="time_s,pinion_V,gear_V", comments="")
+    code = main(["measure", str(path), "-o", str(tmp_path / "m"), "--pinion-teeth", "14",
+                 "--gear-teeth", "35", "--pinion-radius-m", "0.007", "--gear-radius-m",
+                 "0.02", "--no-plots"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "module" in err and "warning" in err
+
+
+def test_mesh_info_checks_its_values(tmp_path):
+    from coupling.errors import GearsInputError
+
+    with pytest.raises(GearsInputError, match="pinion_radius_m > 0"):
+        measure(tmp_path / "x.csv", tmp_path, MeshInfo(14, 35, -1.0, 0.0175))
