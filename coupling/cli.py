@@ -264,8 +264,8 @@ def json_summary(metrics: dict) -> str:
             if isinstance(v, dict):
                 walk(f"{prefix}{k}.", v)
             elif isinstance(v, (int, float)) and not isinstance(v, bool):
-                lines.append(f"  {prefix}{k:40s} {v:.6g}" if isinstance(v, float)
-                             else f"  {prefix}{k:40s} {v}")
+                text = f"{v:.6g}" if isinstance(v, float) else f"{v}"
+                lines.append(f"  {prefix + k:60s} {text}")
     walk("", metrics)
     return "\n".join(lines)
 

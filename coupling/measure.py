@@ -109,12 +109,19 @@ def _consistency(t, S, info: MeshInfo) -> list[str]:
         out.append(f"the pitch radii and teeth counts give the pinion a module of {m_p:.6g} m "
                    f"and the gear {m_g:.6g} m: S drifts by pi |m_p - m_g| per tooth pass; "
                    "check the teeth counts and radii")
+    # Backlash and tooth deflection are far below a tooth pitch, so S can never travel
+    # half a pitch: if it does, one channel has counted a tooth more or less (a reversal,
+    # which a single pickup cannot tell from forward motion, or a missed pulse).
     pitch = np.pi * m_p
-    jumps = np.flatnonzero(np.abs(np.diff(S[ok])) > 0.4 * pitch)
-    if len(jumps):
-        out.append(f"S steps by about one tooth pitch ({pitch:.4g} m) at t = "
-                   f"{t[ok][jumps[0]]:.6g} s ({len(jumps)} steps): a pass was lost or added "
-                   "in one channel; S after it is off by whole teeth")
+    Sk, tk = S[ok], t[ok]
+    start = np.median(Sk[: max(len(Sk) // 20, 1)])
+    off = np.flatnonzero(np.abs(Sk - start) > 0.25 * pitch)
+    if len(off):
+        out.append(f"S departs by a quarter of a tooth pitch ({pitch:.4g} m) or more from its "
+                   f"level at the start from t = {tk[off[0]]:.6g} s on (it spans "
+                   f"{np.ptp(Sk):.4g} m): one channel counted a tooth more or less there (a "
+                   "reversal, which one pickup cannot tell from forward motion, or a missed "
+                   "pulse); S after it is off by whole teeth")
     return out
 
 

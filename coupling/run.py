@@ -58,7 +58,9 @@ def gear_meta(model) -> dict:
                     f"{e.name}_pinion_teeth": int(pair.pinion_teeth),
                     f"{e.name}_gear_teeth": int(pair.gear_teeth),
                     f"{e.name}_pinion_radius_m": float(pair.r_p),
-                    f"{e.name}_gear_radius_m": float(pair.r_g)})
+                    f"{e.name}_gear_radius_m": float(pair.r_g),
+                    f"{e.name}_pinion_shaft": str(pair.pinion_shaft),
+                    f"{e.name}_gear_shaft": str(pair.gear_shaft)})
     return out
 
 
