@@ -98,7 +98,7 @@ def _speed_at(t, p: PickupAngle) -> np.ndarray:
 
 def _consistency(t, S, info: MeshInfo) -> list[str]:
     """What S itself says is wrong: a drift (radii and teeth counts that do not make one
-    module), or a step of about one tooth pitch (a pass lost or added in one channel)."""
+    module), or a travel of about one tooth pitch (a pass lost or added in one channel)."""
     out = []
     ok = np.isfinite(S)
     if ok.sum() < 10:
@@ -109,17 +109,17 @@ def _consistency(t, S, info: MeshInfo) -> list[str]:
         out.append(f"the pitch radii and teeth counts give the pinion a module of {m_p:.6g} m "
                    f"and the gear {m_g:.6g} m: S drifts by pi |m_p - m_g| per tooth pass; "
                    "check the teeth counts and radii")
-    # Backlash and tooth deflection are far below a tooth pitch, so S can never travel
-    # half a pitch: if it does, one channel has counted a tooth more or less (a reversal,
-    # which a single pickup cannot tell from forward motion, or a missed pulse).
+    # Backlash and tooth deflection stay below a tooth pitch P (more, and the teeth would
+    # jump over), while a tooth counted more or less in one channel (a reversal, which one
+    # pickup cannot tell from forward motion, or a missed pulse) shifts S by P for good.
     pitch = np.pi * m_p
     Sk, tk = S[ok], t[ok]
-    start = np.median(Sk[: max(len(Sk) // 20, 1)])
-    off = np.flatnonzero(np.abs(Sk - start) > 0.25 * pitch)
-    if len(off):
-        out.append(f"S departs by a quarter of a tooth pitch ({pitch:.4g} m) or more from its "
-                   f"level at the start from t = {tk[off[0]]:.6g} s on (it spans "
-                   f"{np.ptp(Sk):.4g} m): one channel counted a tooth more or less there (a "
+    if np.ptp(Sk) > 0.9 * pitch:
+        start = np.median(Sk[: max(len(Sk) // 20, 1)])
+        off = np.flatnonzero(np.abs(Sk - start) > 0.5 * pitch)
+        when = f" from about t = {tk[off[0]]:.6g} s" if len(off) else ""
+        out.append(f"S spans {np.ptp(Sk):.4g} m, more than 0.9 of a tooth pitch "
+                   f"({pitch:.4g} m): one channel counted a tooth more or less{when} (a "
                    "reversal, which one pickup cannot tell from forward motion, or a missed "
                    "pulse); S after it is off by whole teeth")
     return out
@@ -143,6 +143,12 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
     S = relative_displacement(t, pinion, gear, info.pinion_radius_m, info.gear_radius_m,
                               reference_m)
     warnings = _consistency(t, S, info)
+    for name, p in (("pinion", pinion), ("gear", gear)):
+        if p.unknown:
+            warnings.append(f"{name}: {len(p.unknown)} tooth periods with a weak or one-sided "
+                            f"waveform from t = {p.unknown[0][0]:.6g} s (a standstill, a "
+                            "reversal or a bad tooth): S is left unknown there, and the count "
+                            "after them may be off by whole teeth")
     for w in warnings:
         say(f"{where}: warning: {w}")
     known = np.isfinite(S)

@@ -235,23 +235,26 @@ def _weak_teeth(t, u, times, repaired=()):
 
 
 def _extremum(t, u, i0, i1, sign):
-    """Time [s] of the crest (sign +1) or trough (-1) of u between samples i0 and i1: the
-    vertex of a parabola fitted to the samples above 0.8 of the extreme value (so that
-    noise does not decide it the way the largest sample alone would)."""
+    """The crest (sign +1) or trough (-1) of u between samples i0 and i1: its time [s],
+    the vertex of a parabola fitted to the samples above 0.8 of the extreme value (noise
+    does not decide it the way the largest sample alone would), and the index of the
+    first sample after it."""
     seg = sign * u[i0:i1]
-    top = seg.max()
-    near = np.flatnonzero(seg > 0.8 * top)
     j = int(np.argmax(seg))
-    if len(near) < 5:
-        return t[i0 + j], i0 + j
-    x = t[i0 + near] - t[i0 + j]
-    c2, c1, _ = np.polyfit(x, seg[near], 2)
-    if c2 >= 0:
-        return t[i0 + j], i0 + j
-    tc = t[i0 + j] - c1 / (2 * c2)
-    if not t[i0 + near[0]] <= tc <= t[i0 + near[-1]]:
-        return t[i0 + j], i0 + j
-    return tc, i0 + int(np.searchsorted(t[i0:i1], tc))
+    near = np.flatnonzero(seg > 0.8 * seg[j])
+    tc = None
+    if len(near) >= 3:
+        x = t[i0 + near] - t[i0 + j]
+        c2, c1, _ = np.polyfit(x, seg[near], 2)
+        if c2 < 0:
+            tc = t[i0 + j] - c1 / (2 * c2)
+            if not t[i0 + near[0]] <= tc <= t[i0 + near[-1]]:
+                tc = None
+    if tc is None:                      # the side of the larger neighbour
+        before = seg[j - 1] if j > 0 else -np.inf
+        after = seg[j + 1] if j + 1 < len(seg) else -np.inf
+        return t[i0 + j], i0 + j + (1 if after > before else 0)
+    return tc, i0 + int(np.searchsorted(t[i0:i1], tc, side="right"))
 
 
 def _phase_refinement(t, u, teeth, p: PickupAngle, down) -> None:
@@ -345,8 +348,12 @@ def _phase_refinement(t, u, teeth, p: PickupAngle, down) -> None:
         """reference + the weighted mean of the departures (raw - reference) over a box of
         +- sqrt(3) fraction tooth periods in phase (the spread of a Gaussian of std
         ``fraction``), by cumulative sums: the box follows the speed through a start-up."""
+        from scipy.ndimage import median_filter
+
         dev = raw - reference
-        wk = np.where(np.abs(dev) > 0.5, 0.0, w)        # a glitch, not the phase
+        # A glitch is a sample off its neighbours' phase (not off the reference: where the
+        # member crawls through a tooth, the reference may be far off, the samples not).
+        wk = np.where(np.abs(dev - median_filter(dev, size=11, mode="nearest")) > 0.3, 0.0, w)
         cw = np.concatenate([[0.0], np.cumsum(wk)])
         cp = np.concatenate([[0.0], np.cumsum(wk * dev)])
         # Bounded in time as well, by the same fraction of the tooth's own period: where the
@@ -356,6 +363,11 @@ def _phase_refinement(t, u, teeth, p: PickupAngle, down) -> None:
                         np.searchsorted(tt, tt - half * period, side="left"))
         hi = np.minimum(np.searchsorted(phase_s, phase_s + half * 2 * np.pi, side="right"),
                         np.searchsorted(tt, tt + half * period, side="right"))
+        # At least two samples on either side: at a few samples per tooth a box of one
+        # sample is that sample, and a sample at a crest is on either branch.
+        index = np.arange(len(tt))
+        lo = np.maximum(np.minimum(lo, index - 2), 0)
+        hi = np.minimum(np.maximum(hi, index + 3), len(tt))
         den = cw[hi] - cw[lo]
         with np.errstate(invalid="ignore", divide="ignore"):
             return reference + np.where(den > 1e-6 * (hi - lo), (cp[hi] - cp[lo]) / den, 0.0)

@@ -17,14 +17,11 @@ def constant_speed(t_end=0.05, noise=0.0, accel=0.0):
 
 
 def test_angle_at_constant_and_rising_speed():
-    """Closed form: the angle from the tooth passes against the true angle (after the first
-    pass's offset). Without noise, within 5e-6 rad at constant speed and with a start-up's
-    acceleration of 1e4 rad/s^2 (the crossing is the root of a cubic fitted over a quarter
-    of a tooth period; what is left is the waveform's fifth-order term and, accelerating,
-    the change of its period across the window: measured 1.1e-6 and 3.1e-6 rad). The
-    need: 2 % of the grinder's B0 = 0.29 mm on a 7 mm pitch radius is 8e-4 rad. (With
-    noise of 1 % of the amplitude the error is 7e-4 rad: not yet with a margin, so not
-    claimed here.)"""
+    """Closed form: the angle from the pickup against the true angle (after the first
+    pass's offset), at every sample. Without noise, within 5e-6 rad at constant speed and
+    with a start-up's acceleration of 1e4 rad/s^2 (tooth passes from a cubic root fit, the
+    phase between them from the waveform). The need: 2 % of the grinder's B0 = 0.29 mm on
+    a 7 mm pitch radius is 8e-4 rad."""
     for accel, noise, tol in ((0.0, 0.0, 5e-6), (1e4, 0.0, 5e-6)):
         t, angle, u = constant_speed(noise=noise, accel=accel)
         p = pickup_angle(t, u, TEETH)
@@ -93,3 +90,83 @@ def test_irregular_passes_that_are_no_single_pulse_are_refused():
     bad[(t > 0.02) & (t < 0.02 + 3 * period)] = -1.0
     with pytest.raises(GearsInputError, match="irregular tooth passes near t = "):
         pickup_angle(t, bad, TEETH, "pinion")
+
+
+def test_accuracy_from_the_sample_rate_limit_up():
+    """From just above the limit (8.5 samples per tooth period) to 70, a member with a
+    300 Hz torsional wobble of 2 mrad: without noise the angle is within 1e-4 rad at every
+    sample (measured 7.5e-5 at 8.5 samples, 2.6e-6 or less from 10 up); with noise of 1 %
+    of the amplitude its RMS error is within 1e-3 rad (measured 3.6e-4 to 6.9e-4) and the
+    noise estimate within 20 % of the truth."""
+    for spt in (8.5, 10, 16, 40, 70):
+        fs = spt * TEETH * OMEGA / (2 * np.pi)
+        t = np.arange(0.0, 0.1, 1.0 / fs)
+        angle = 0.1 + OMEGA * t + 0.002 * np.sin(2 * np.pi * 300 * t)
+        for noise, tol in ((0.0, 1e-4), (0.01, 1e-3)):
+            p = pickup_angle(t, synthesize(t, angle, TEETH, noise=noise, seed=1), TEETH)
+            a = p.angle(t)
+            ok = np.isfinite(a)
+            err = a[ok] - angle[ok]
+            err -= err.mean()
+            measure = np.abs(err).max() if noise == 0 else err.std()
+            assert measure < tol, (spt, noise, measure)
+            if noise:
+                assert p.noise_ratio == pytest.approx(noise, rel=0.2)
+
+
+def test_a_real_slow_down_is_not_taken_for_a_dropped_pulse():
+    """A member that slows to a tenth of its speed and back within 0.6 ms (a hard impact
+    at start-up: 5.7e6 rad/s^2, the speed a raised cosine) makes a tooth interval 1.66
+    times its neighbours, as a dropped pulse would; but its waveform is one whole
+    stretched period (one downward crossing near its middle), so it is kept, no repair is
+    reported, and the angle stays within 3e-3 rad of the truth (measured 2.3e-3; the
+    smoothing's share at that deceleration)."""
+    t = np.arange(0.0, 0.05, 1.0 / FS)
+    bump = np.where(np.abs(t - 0.02) < 3e-4, np.cos(np.pi * (t - 0.02) / 6e-4) ** 2, 0.0)
+    speed = OMEGA * (1 - 0.9 * bump)
+    angle = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) / FS)])
+    p = pickup_angle(t, synthesize(t, angle, TEETH), TEETH)
+    intervals = np.diff(p.pass_times)
+    assert intervals.max() > 1.6 * np.median(intervals)       # a dropped pulse's ratio
+    assert not p.dropped and not p.doubled
+    a = p.angle(t)
+    ok = np.isfinite(a)
+    err = a[ok] - angle[ok]
+    assert np.abs(err - np.median(err)).max() < 3e-3
+
+
+def test_a_reversal_is_reported_never_a_silently_wrong_S(tmp_path):
+    """The pinion turns back by 1.3 teeth and on again (a single pickup cannot see the
+    direction: its crossings count on as if it went forward). `gears measure` must not
+    hand out that S as good: it warns (exit code 1) that S left the backlash band by a
+    quarter of a tooth pitch or more, from a time near the reversal."""
+    from coupling.cli import main
+
+    t = np.arange(0.0, 0.1, 1.0 / FS)
+    back = 1.3 * 2 * np.pi / TEETH
+    t1, t2 = 0.04, 0.045                          # back between t1 and t2, then on
+    ramp = np.clip((t - t1) / (t2 - t1), 0, 1)
+    phi_p = OMEGA * t - back * np.sin(np.pi * ramp) ** 2     # back and forth again
+    phi_g = OMEGA * t * 14 / 35
+    path = tmp_path / "reversal.csv"
+    np.savetxt(path, np.c_[t, synthesize(t, phi_p, 14), synthesize(t, phi_g, 35)],
+               delimiter=",", header="time_s,pinion_V,gear_V", comments="")
+    code = main(["measure", str(path), "-o", str(tmp_path / "m"), "--pinion-teeth", "14",
+                 "--gear-teeth", "35", "--pinion-radius-m", "0.007", "--gear-radius-m",
+                 "0.0175", "--no-plots"])
+    import json
+
+    report = json.loads((tmp_path / "m" / "measure.json").read_text())
+    doubtful = report["pinion"]["doubtful_tooth_periods_s"]
+    assert code == 1 and report["warnings"], report
+    times = [float(w.split("t = ")[1].split(" s")[0]) for w in report["warnings"]
+             if "t = " in w] + [a for a, b in doubtful]
+    assert any(0.035 < x < 0.05 for x in times), (report["warnings"], doubtful)
+
+
+def test_a_signal_that_is_not_a_number_is_an_error():
+    t, angle, u = constant_speed()
+    u = u.copy()
+    u[1234] = np.nan
+    with pytest.raises(GearsInputError, match=r"pinion: the signal is not a number at t = "):
+        pickup_angle(t, u, TEETH, "pinion")
