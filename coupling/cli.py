@@ -248,7 +248,7 @@ def cmd_compare(args) -> int:
 
     out = Path(args.output)
     m = compare(args.result, args.measured, out, gear=args.gear, backlash_m=args.backlash_m,
-                accel_signal=args.accel_signal,
+                accel_signal=args.accel_signal, S_signal=args.S_signal,
                 window_s=tuple(args.window_s) if args.window_s else None, say=_say)
     _say(json_summary(m))
     _say(f"gears: wrote {', '.join(m.get('files', []))} to {out}/")
@@ -465,6 +465,8 @@ def cmd_study(args) -> int:
         raise GearsInputError(f"gears study {args.what}: one scene, got {' '.join(args.scene)}")
     scene = load_scene(args.scene[0] if args.scene else "grinder")
     out = Path(args.output or Path("results") / f"study-{args.what}-{scene.name}")
+    if args.what == "contrast":
+        return _study_contrast(scene, out, args)
     if scene.housing is None:
         raise GearsInputError(f"{scene.source}: housing: expected a [housing] section "
                               f"(gears study {args.what} varies the housing's modes)")
@@ -494,6 +496,23 @@ def cmd_study(args) -> int:
         _say(f"best: T_s = {b['stall_torque_Nm']:g} N m, {args.loss} = {b['coefficient']:g} "
              f"(peak {b['peak_impact_force_N']:.0f} N, steady {b['steady_impact_force_N']:.0f} N)")
     _say(f"gears study {args.what}: wrote {', '.join(str(f) for f in files)}")
+    return 0
+
+
+def _study_contrast(scene, out, args) -> int:
+    from .contrast_study import PERTURBATION, contrast_study
+
+    if not scene.gears:
+        raise GearsInputError(f"{scene.source}: gears: expected a gear mesh (the pickups "
+                              "face its pinion and gear)")
+    _say(f"gears study contrast: {scene.name!r} against itself with "
+         + ", ".join(f"{k} x {v:g}" for k, v in PERTURBATION.items())
+         + f", pickups with {args.noise_v:g} V noise; output in {out}/")
+    r = contrast_study(scene, out, noise_v=args.noise_v, t_end=args.t_end_contrast,
+                       say=_say)
+    _say(f"gears study contrast: S differs by {100 * r['compare']['S_rms_difference_over_B0']:.1f} "
+         f"% of B0 RMS (the measuring chain alone: "
+         f"{100 * r['loop']['S_rms_difference_over_B0']:.2f} %); report in {out}/report.md")
     return 0
 
 
@@ -648,6 +667,9 @@ def parser() -> argparse.ArgumentParser:
                                            "sensor's y acceleration)")
     co.add_argument("--window-s", type=float, nargs=2, metavar=("T0", "T1"),
                     help="[start, end] of the comparison [s] (default the overlap)")
+    co.add_argument("--S-signal", dest="S_signal",
+                    help="the run's S compared (default <gear>_S_m, the element's; "
+                         "<gear>_S_at_pickups_m is the S its synthetic pickups saw)")
     co.set_defaults(func=cmd_compare)
 
     m = sub.add_parser("modes", help="compute housing modes from CAD (gmsh, dolfinx, SLEPc)",
@@ -721,8 +743,12 @@ def parser() -> argparse.ArgumentParser:
                                     "accuracy [PROBLEM...]`: error against run time for every "
                                     "scheme (report.md, work_precision.png, convergence.png, "
                                     "results.csv). `gears study stability`: stiff and extreme "
-                                    "cases (stability.md, stability.csv).")
-    st.add_argument("what", choices=["modes", "calibrate", "accuracy", "stability"],
+                                    "cases (stability.md, stability.csv). `gears study "
+                                    "contrast [SCENE]`: the paper's contrast experiment on "
+                                    "synthetic data: a perturbed 'product' run writes pickups, "
+                                    "`gears measure` reads them, `gears compare` sets them "
+                                    "against the model (report.md).")
+    st.add_argument("what", choices=["modes", "calibrate", "accuracy", "stability", "contrast"],
                     help="which study")
     st.add_argument("scene", nargs="*",
                     help="modes, calibrate: a scene with a [housing] (default grinder); "
@@ -743,6 +769,10 @@ def parser() -> argparse.ArgumentParser:
     st.add_argument("--loss", default="fan", help="calibrate: the loss whose coefficient varies")
     st.add_argument("--coefficients", default="7.5e-8,3e-8,1e-8",
                     help="calibrate: its coefficients [SI units of that loss]")
+    st.add_argument("--noise-v", type=float, default=0.01,
+                    help="contrast: noise on the 1 V pickup waveform [V] (default 0.01)")
+    st.add_argument("--t-end-contrast", type=float, default=None, dest="t_end_contrast",
+                    help="contrast: end time of both runs [s] (default the scene's)")
     st.add_argument("--workers", type=int, default=0,
                     help="calibrate: parallel runs (default one per core)")
     st.set_defaults(func=cmd_study)

@@ -466,7 +466,8 @@ def _clean(value):
 
 
 def compare(result_path, measured_path, out_dir, *, gear=None, backlash_m=None,
-            accel_signal=None, window_s=None, say: Callable[[str], None] = print) -> dict:
+            accel_signal=None, window_s=None, S_signal=None,
+            say: Callable[[str], None] = print) -> dict:
     """Put a simulated run and a measurement side by side.
 
     Parameters
@@ -479,6 +480,8 @@ def compare(result_path, measured_path, out_dir, *, gear=None, backlash_m=None,
     accel_signal : the simulated signal set against the measured accelerometer [m/s^2];
         default the result's first ``housing_*_accel_y_m_per_s2``
     window_s : (start, end) [s]; default the overlap of both records where S is measured
+    S_signal : the simulated S [m] to compare; default ``<gear>_S_m`` (the element's);
+        ``<gear>_S_at_pickups_m`` is the S the run's synthetic pickups saw
 
     Returns the metrics (also written as ``compare.json``); ``metrics["files"]`` names the
     files written. Bad input raises GearsInputError.
@@ -505,7 +508,10 @@ def compare(result_path, measured_path, out_dir, *, gear=None, backlash_m=None,
         raise GearsInputError(f"window_s = ({t0:g}, {t1:g}) s: expected at least two "
                               f"samples of {meas_path} with a known S_m inside it")
     tc, S_meas = m.t[common], m.S[common]
-    S_sim = np.interp(tc, t_sim, result.signals[f"{gear}_S_m"])
+    S_name = S_signal or f"{gear}_S_m"
+    if S_name not in result.signals:
+        raise GearsInputError(f"{sim_path}: no signal {S_name!r}; expected a simulated S [m]")
+    S_sim = np.interp(tc, t_sim, result.signals[S_name])
     dt_sim = float(np.median(np.diff(t_sim)))
 
     # Contact: the measurement's centring, and the same for the simulation's S (apples to
@@ -537,6 +543,7 @@ def compare(result_path, measured_path, out_dir, *, gear=None, backlash_m=None,
                                   rev_sim)}}}
 
     metrics = {"gear": gear, "inputs": {"result": str(sim_path), "measured": str(meas_path)},
+               "S_signal": S_name,
                "window_s": [t0, t1], "B0_m": B0, "reference": m.reference,
                "samples": int(len(tc)),
                "sample_rate_Hz": {"simulated": 1.0 / dt_sim,

@@ -524,6 +524,24 @@ def read_signals(path) -> dict:
     return {n: data[:, i] for i, n in enumerate(names)}
 
 
+def _pair(scene, gear: str):
+    from .build import build_elements
+
+    return next(e for e in build_elements(scene) if getattr(e, "name", None) == gear
+                and hasattr(e, "pinion_teeth"))
+
+
+def add_seen_S(scene, result) -> str:
+    """Add to a run's signals the S its pickups see, ``<gear>_S_at_pickups_m`` [m]:
+    r_p phi_p - r_g phi_g with the pitch errors sampled at the teeth (the element's own S
+    may jump within a tooth pitch, which no pickup resolves). Returns the name."""
+    pair = _pair(scene, scene.output.pickups.gear)
+    phi_p, phi_g = pickup_angles(result, pair)
+    name = f"{pair.name}_S_at_pickups_m"
+    result.signals[name] = pair.r_p * phi_p - pair.r_g * phi_g
+    return name
+
+
 def write_run_pickups(scene, result, out_dir, say=None) -> list:
     """Write the synthetic pickup signals of a run (scene key output.pickups) and their
     description ``pickups.json`` (teeth, pitch radii, B0, sample rate, noise: what
@@ -531,11 +549,8 @@ def write_run_pickups(scene, result, out_dir, say=None) -> list:
     import json
     from pathlib import Path
 
-    from .build import build_elements
-
     spec = scene.output.pickups
-    pair = next(e for e in build_elements(scene) if getattr(e, "name", None) == spec.gear
-                and hasattr(e, "pinion_teeth"))
+    pair = _pair(scene, spec.gear)
     accel = None
     if scene.housing is not None and scene.housing.sensors:
         sensor = spec.accelerometer or scene.housing.sensors[0].name

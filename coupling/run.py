@@ -235,6 +235,10 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
     if scene.housing is not None:
         summary.setdefault("coupling", scene.housing.coupling)
     files = [out_dir / "result.h5", out_dir / "summary.json"]
+    if scene.output.pickups is not None and len(result.t) > 3:
+        from .pickups import add_seen_S
+
+        add_seen_S(scene, result)
     write_h5(result, files[0])
     write_summary(summary, files[1])
     if (scene.output.plots if plots is None else plots) and len(result.t) > 1:

@@ -209,3 +209,29 @@ def test_mesh_info_checks_its_values(tmp_path):
 
     with pytest.raises(GearsInputError, match="pinion_radius_m > 0"):
         measure(tmp_path / "x.csv", tmp_path, MeshInfo(14, 35, -1.0, 0.0175))
+
+
+def test_contrast_study_end_to_end(tmp_path):
+    """`gears study contrast` on grinder-rigid for 0.15 s: both runs, the measurement
+    and the two comparisons are written, and report.md holds the metrics. The loop (the
+    product's measurement against the S its own pickups saw) is the measuring chain's
+    own error: within 2 % of B0 at the 1 % default noise (as in the round trip above);
+    the model's own contact state and the S-based estimate of its time in contact agree
+    within 0.03 (the estimator's error: it takes B0 about the midrange of S, the element
+    its dynamic backlash B0 + Delta B about zero)."""
+    out = tmp_path / "contrast"
+    assert main(["study", "contrast", "grinder-rigid", "-o", str(out),
+                 "--t-end-contrast", "0.15"]) == 0
+    for name in ("model/result.h5", "product/pickups.csv", "measured/measured.h5",
+                 "compare/compare.json", "compare/compare_S.png", "loop/compare.json",
+                 "report.md"):
+        assert (out / name).stat().st_size > 0, name
+    loop = json.loads((out / "loop" / "compare.json").read_text())
+    assert loop["S_signal"] == "bevel_S_at_pickups_m"
+    assert loop["S_rms_difference_over_B0"] < 0.02
+    m = json.loads((out / "compare" / "compare.json").read_text())
+    c = m["contact"]["simulated"]
+    assert abs(c["from_S"]["contact_time_fraction"]
+               - c["from_contact_state"]["contact_time_fraction"]) < 0.03
+    report = (out / "report.md").read_text()
+    assert "impacts per pinion revolution" in report and "what the chain adds" in report
