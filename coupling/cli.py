@@ -509,7 +509,7 @@ def _study_contrast(scene, out, args) -> int:
          + ", ".join(f"{k} x {v:g}" for k, v in PERTURBATION.items())
          + f", pickups with {args.noise_v:g} V noise; output in {out}/")
     r = contrast_study(scene, out, noise_v=args.noise_v, t_end=args.t_end_contrast,
-                       say=_say)
+                       say=_say, progress=_progress)
     _say(f"gears study contrast: S differs by {100 * r['compare']['S_rms_difference_over_B0']:.1f} "
          f"% of B0 RMS (the measuring chain alone: "
          f"{100 * r['loop']['S_rms_difference_over_B0']:.2f} %); report in {out}/report.md")

@@ -28,6 +28,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .errors import GearsInputError
+from .plots import _axes, _pyplot      # one look for all the PNGs
 from .results import read_h5
 
 HYSTERESIS_OVER_B0 = 0.01     # h / B0: above a measured S's noise, far below a contact's travel
@@ -372,26 +373,6 @@ def _accel_part(result, name: str, m: Measured, t0: float, t1: float, dt_sim: fl
 
 
 # ------------------------------------------------------------------ plots
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _axes(ax, title):
-    plt = _pyplot()
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(8, 3.6), dpi=110)
-    else:
-        fig = ax.figure
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    return fig, ax
-
-
 def plot_S(t, S_sim, S_meas, bands, title, ax=None):
     """Both S(t) [mm] on the common time base with the contact levels ``bands``: a list of
     (centre [m], B0 [m], label, line style)."""

@@ -40,9 +40,11 @@ def perturbed(scene: Scene, factors: dict) -> Scene:
 
 def contrast_study(scene: Scene, out_dir, noise_v: float = 0.01, sample_rate_hz: float = 200e3,
                    factors: dict | None = None, t_end: float | None = None,
-                   engine: str = "auto", say: Callable[[str], None] = print) -> dict:
+                   engine: str = "auto", say: Callable[[str], None] = print,
+                   progress: Callable | None = None) -> dict:
     """Run the model and the perturbed product, measure the product's pickups, compare;
-    write report.md. Returns {"compare": metrics, "loop": metrics, "measure": report}."""
+    write report.md. Returns {"compare": metrics, "loop": metrics, "measure": report}.
+    ``progress(t_end)`` makes the runs' progress reporter (as `gears run` shows it)."""
     from .compare import compare
     from .measure import mesh_info_from_json, measure
     from .run import run_scene
@@ -64,10 +66,13 @@ def contrast_study(scene: Scene, out_dir, noise_v: float = 0.01, sample_rate_hz:
         product.output, pickups=PickupSpec(gear=gear, sample_rate_Hz=sample_rate_hz,
                                            noise_V=noise_v)))
     say(f"contrast: the model's run ({scene.name})")
-    run_scene(model, out / "model", plots=True, say=say, engine=engine)
+    t_run = model.solver.t_end_s
+    run_scene(model, out / "model", plots=True, say=say, engine=engine,
+              progress=progress(t_run) if progress else None)
     say("contrast: the product's run (" + ", ".join(f"{k} x {v:g}" for k, v in
                                                    factors.items()) + "), with pickups")
-    run_scene(product, out / "product", plots=False, say=say, engine=engine)
+    run_scene(product, out / "product", plots=False, say=say, engine=engine,
+              progress=progress(t_run) if progress else None)
     say("contrast: measuring the product's pickups")
     info = mesh_info_from_json(out / "product" / "pickups.json")
     report = measure(out / "product" / "pickups.csv", out / "measured", info, say=say)

@@ -195,13 +195,11 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
 
 
 def _plots(t, S, pinion, gear, info: MeshInfo, out_dir: Path) -> list[Path]:
-    import matplotlib
+    from .plots import _axes, _pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     files = []
-    fig, ax = plt.subplots(figsize=(8, 3.6), dpi=110)
+    fig, ax = _axes(None, "Relative displacement S, measured")
     ok = np.isfinite(S)
     ax.plot(t[ok], 1e3 * S[ok], lw=0.6, color="k", label="S from the pickups")
     if info.backlash_m and ok.any():
@@ -212,21 +210,17 @@ def _plots(t, S, pinion, gear, info: MeshInfo, out_dir: Path) -> list[Path]:
         ax.plot([], [], color="tab:red", ls="--", label="±B0 around the midrange")
     ax.set_xlabel("Time (s)")
     ax.set_ylabel("S (mm)")
-    ax.set_title("Relative displacement S, measured")
-    ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     files.append(out_dir / "measured_S.png")
     fig.tight_layout()
     fig.savefig(files[-1])
     plt.close(fig)
-    fig, ax = plt.subplots(figsize=(8, 3.6), dpi=110)
+    fig, ax = _axes(None, "Speeds from the tooth passes")
     for p, label in ((pinion, "pinion"), (gear, "gear")):
         tm, w = p.speed()
         ax.plot(tm, w, lw=0.8, label=label)
     ax.set_xlabel("Time (s)")
     ax.set_ylabel("Speed (rad/s)")
-    ax.set_title("Speeds from the tooth passes")
-    ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     files.append(out_dir / "measured_speed.png")
     fig.tight_layout()
