@@ -96,24 +96,35 @@ def _root(t, u, i):
     return t[i - 1] - u[i - 1] * (t[i] - t[i - 1]) / (u[i] - u[i - 1])
 
 
-def _refine(t, u, i, half_window):
-    """Root of the cubic fitted to the samples within ``half_window`` [s] of the upward
-    crossing between samples i-1 and i: over a quarter of a tooth period the waveform is
-    visibly curved, and a straight line fitted off-centre would be biased."""
-    t0 = _root(t, u, i)
-    lo, hi = np.searchsorted(t, [t0 - half_window, t0 + half_window])
-    if hi - lo < 5:
+def _refine(t, u, idx, half_window):
+    """Roots of the cubics fitted to the samples within ``half_window`` [s] of each upward
+    crossing between samples i-1 and i (i in ``idx``): over a quarter of a tooth period the
+    waveform is visibly curved, and a straight line fitted off-centre would be biased. All
+    crossings at once (normal equations per crossing, Newton from the interpolated root);
+    a crossing whose fit does not give a root in its window keeps the interpolated one."""
+    idx = np.asarray(idx, int)
+    t0 = _root(t, u, idx)
+    dt = float(np.median(np.diff(t)))
+    half = max(int(round(half_window / dt)), 2)
+    if len(idx) == 0:
         return t0
-    x = (t[lo:hi] - t0) / half_window
-    c = np.polyfit(x, u[lo:hi], 3)
-    dc = np.polyder(c)
-    r = 0.0
-    for _ in range(8):                       # Newton from the interpolated crossing
-        slope = np.polyval(dc, r)
-        if slope <= 0:
-            return t0
-        r -= np.polyval(c, r) / slope
-    return t0 + r * half_window if abs(r) < 1.0 else t0
+    j = np.clip(idx[:, None] + np.arange(-half, half + 1)[None, :], 0, len(t) - 1)
+    x = (t[j] - t0[:, None]) / half_window
+    y = u[j]
+    V = np.stack([x ** 3, x ** 2, x, np.ones_like(x)], axis=2)          # (n, m, 4)
+    A = np.einsum("nmi,nmj->nij", V, V)
+    rhs = np.einsum("nmi,nm->ni", V, y)
+    ok = np.abs(np.linalg.det(A)) > 1e-12
+    c = np.zeros((len(idx), 4))
+    c[ok] = np.linalg.solve(A[ok], rhs[ok][..., None])[..., 0]
+    r = np.zeros(len(idx))
+    for _ in range(8):
+        value = ((c[:, 0] * r + c[:, 1]) * r + c[:, 2]) * r + c[:, 3]
+        slope = (3 * c[:, 0] * r + 2 * c[:, 1]) * r + c[:, 2]
+        ok &= slope > 0
+        r = np.where(ok, r - value / np.where(ok, slope, 1.0), 0.0)
+    good = ok & (np.abs(r) < 1.0)
+    return np.where(good, t0 + r * half_window, t0)
 
 
 def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
@@ -137,7 +148,7 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
     if len(up) < 4 or amplitude == 0.0:
         raise GearsInputError(f"{name}: fewer than 4 tooth passes found (is the member "
                               "turning, and is this the pickup channel?)")
-    rough = np.array([_root(t, u, i) for i in up])
+    rough = _root(t, u, up)
     fs = 1.0 / np.median(np.diff(t))
     samples_per_tooth = fs * np.median(np.diff(rough))
     fastest = fs * np.percentile(np.diff(rough), 2)       # the fastest tooth period decides
@@ -148,8 +159,8 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
             f"{MIN_SAMPLES_PER_TOOTH} are needed: sample at "
             f"{MIN_SAMPLES_PER_TOOTH * fs / fastest:.4g} Hz or more")
     half_window = 0.125 / fs * samples_per_tooth
-    times = np.array([_refine(t, u, i, half_window) for i in up])
-    down = np.array([_refine(t, -u, i, half_window) for i in _schmitt(u, hyst, rising=False)])
+    times = _refine(t, u, up, half_window)
+    down = _refine(t, -u, _schmitt(u, hyst, rising=False), half_window)
     times, dropped, doubled = _repair(times, down, name)
     angles = 2 * np.pi / teeth * np.arange(len(times))
     out = PickupAngle(times, angles, dropped, doubled)
@@ -244,8 +255,17 @@ def _extremum(t, u, i0, i1, sign):
     near = np.flatnonzero(seg > 0.8 * seg[j])
     tc = None
     if len(near) >= 3:
-        x = t[i0 + near] - t[i0 + j]
-        c2, c1, _ = np.polyfit(x, seg[near], 2)
+        x = (t[i0 + near] - t[i0 + j]) / (t[i0 + 1] - t[i0])          # in samples
+        y = seg[near]
+        # Least squares y ~ c2 x^2 + c1 x + c0 by its normal equations (small and many:
+        # cheaper than polyfit).
+        p = [float(np.sum(x ** k)) for k in range(5)]
+        q = [float(np.sum(y * x ** k)) for k in range(3)]
+        A = np.array([[p[4], p[3], p[2]], [p[3], p[2], p[1]], [p[2], p[1], p[0]]])
+        c2, c1, _ = np.linalg.solve(A, [q[2], q[1], q[0]]) if abs(np.linalg.det(A)) > 1e-9 \
+            else (0.0, 0.0, 0.0)
+        c1 /= t[i0 + 1] - t[i0]
+        c2 /= (t[i0 + 1] - t[i0]) ** 2
         if c2 < 0:
             tc = t[i0 + j] - c1 / (2 * c2)
             if not t[i0 + near[0]] <= tc <= t[i0 + near[-1]]:
