@@ -5,13 +5,17 @@ u(t) = A sin(N phi(t)) + noise, with phi the member's rotation (in its meshing s
 its pitch error expressed as an angle, E / r: the teeth themselves carry the error.
 
 Measurement (:func:`pickup_angle`): upward zero crossings of the waveform mark tooth
-passes, each an advance of 2 pi / N; a crossing's time is the root of a straight line fitted
-to the samples within an eighth of a tooth period around it, which averages the noise. The
-angle between crossings is interpolated linearly (a piecewise-linear phase: exact for
-constant speed, second order in the tooth period for a varying one). Irregular tooth
-intervals (a dropped pulse: about twice the local interval; a doubled pulse: a short one)
-are repaired when unambiguous and reported; a sample rate that gives fewer than
+passes, each an advance of 2 pi / N; a crossing's time is the root of a cubic fitted to
+the samples within an eighth of a tooth period around it. Between passes the angle comes
+from the waveform's own phase at every sample (:func:`_phase_refinement`), which resolves
+motion faster than the tooth-pass rate. Irregular tooth intervals (a dropped pulse: about
+twice the local interval, not one stretched period; a doubled pulse: a short one) are
+repaired when unambiguous and reported; weak or one-sided tooth periods (a standstill, a
+reversal) are left unknown and reported; a sample rate that gives fewer than
 ``MIN_SAMPLES_PER_TOOTH`` samples per tooth period is an error.
+
+The simulated side (:func:`pickup_signals`, :func:`write_run_pickups`) makes the signals
+a run's motion would give.
 
 Units: SI (s, rad, m, V).
 """
@@ -23,7 +27,7 @@ import numpy as np
 
 from .errors import GearsInputError
 
-PASSES = 2                         # estimates of the phase: the second follows a start-up's speed changes
+PASSES = 2                         # phase estimates: the 2nd follows speed changes in a tooth
 MIN_SAMPLES_PER_TOOTH = 8          # below this, crossing times are not trustworthy
 
 
@@ -282,15 +286,17 @@ def _phase_refinement(t, u, teeth, p: PickupAngle, down) -> None:
 
     Each tooth period whose waveform is one clean period (one downward crossing between
     its two passes) has four monotonic quarters: pass, crest, downward crossing, trough,
-    next pass, where N phi is 0, pi/2, pi, 3 pi/2 and 2 pi (mod 2 pi). A monotone cubic
-    (PCHIP) through these four points per tooth is the smooth phase; it follows the speed
-    changes within a tooth (a start-up's impacts). On each quarter, arcsin(u / A) gives
-    the phase of every sample; its error is noise / (A cos N phi), so its departures from
-    the smooth phase are averaged with weights cos^2 over a fixed fraction of a tooth
-    period, wider the noisier the signal (noise estimated from the residual). A is a
-    least-squares fit over each tooth period (unbiased by noise; a pickup whose amplitude
-    follows the speed is handled too). Repaired and weak teeth keep the smooth phase
-    through their passes alone."""
+    next pass (N phi = 0, pi/2, pi, 3 pi/2, 2 pi mod 2 pi). On each quarter, arcsin(u / A)
+    gives the phase of every sample, whatever the member does within the tooth; its error
+    is noise / (A cos N phi), so the departures from a smooth phase (a monotone cubic,
+    PCHIP, through the crossings) are averaged with weights cos^2 over a window of a
+    fraction of a tooth period, wider the noisier the signal (noise estimated from the
+    residual). A second pass takes as the smooth phase a PCHIP through the first estimate
+    at eighths of a tooth, which follows speed changes within a tooth (a start-up's
+    impacts), and each sample's arcsin branch nearest that estimate. A is a least-squares
+    fit over each tooth period (unbiased by noise; a pickup whose amplitude follows the
+    speed is handled too). Repaired and weak teeth keep the curve through their crossings
+    alone."""
     from scipy.interpolate import PchipInterpolator
 
     times, n = p.pass_times, len(p.pass_times) - 1
