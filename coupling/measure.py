@@ -126,11 +126,14 @@ def _consistency(t, S, info: MeshInfo) -> list[str]:
 
 
 def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = None,
-            plots: bool = True, say: Callable[[str], None] = print) -> dict:
+            plots: bool = True, accel_scale: float = 1.0,
+            say: Callable[[str], None] = print) -> dict:
     """Turn the pickup signals in ``signals_path`` into S(t), the angles and the speeds;
     write measured.h5, measure.json and the plots into ``out_dir``; return the report.
 
-    ``reference_m``: the mean level S is shifted to [m]; default: its mean removed."""
+    ``reference_m``: the mean level S is shifted to [m]; default: its mean removed.
+    ``accel_scale``: [m/s^2] per unit of the accelerometer channel (a WAV file carries
+    counts or volts, not m/s^2)."""
     import h5py
 
     signals_path = Path(signals_path)
@@ -178,7 +181,8 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
                 "pinion_speed_rad_per_s": (_speed_at(t, pinion), "rad/s"),
                 "gear_speed_rad_per_s": (_speed_at(t, gear), "rad/s")}
         if "accel_m_per_s2" in sig:
-            data["accel_m_per_s2"] = (np.asarray(sig["accel_m_per_s2"], float), "m/s^2")
+            data["accel_m_per_s2"] = (accel_scale * np.asarray(sig["accel_m_per_s2"], float),
+                                      "m/s^2")
         for name, (values, unit) in data.items():
             f.create_dataset(name, data=values, compression="gzip",
                              compression_opts=4).attrs["unit"] = unit

@@ -165,7 +165,8 @@ def test_measure_needs_the_teeth_and_radii(tmp_path, capsys):
 def test_measure_with_options_and_wav(tmp_path):
     """A WAV file (float channels at its sample rate) with the teeth and radii as options:
     two members in mesh at constant speed with a 50 um, 200 Hz relative wobble give that
-    S within 1 um (closed form)."""
+    S within 1 um (closed form); the accelerometer channel comes out times --accel-scale
+    (to float32's precision)."""
     from scipy.io import wavfile
 
     fs, w = 100_000, 600.0
@@ -173,16 +174,19 @@ def test_measure_with_options_and_wav(tmp_path):
     wobble = 50e-6 * np.sin(2 * np.pi * 200 * t)
     phi_p = w * t + wobble / 0.007
     phi_g = w * t * 14 / 35
+    volts = 0.5 * np.sin(2 * np.pi * 3000 * t)
     wavfile.write(tmp_path / "pickups.wav", fs,
-                  np.c_[np.sin(14 * phi_p), np.sin(35 * phi_g)].astype(np.float32))
+                  np.c_[np.sin(14 * phi_p), np.sin(35 * phi_g), volts].astype(np.float32))
     out = tmp_path / "m"
     assert main(["measure", str(tmp_path / "pickups.wav"), "-o", str(out), "--pinion-teeth",
                  "14", "--gear-teeth", "35", "--pinion-radius-m", "0.007",
-                 "--gear-radius-m", "0.0175", "--no-plots"]) == 0
+                 "--gear-radius-m", "0.0175", "--no-plots", "--accel-scale", "20"]) == 0
     import h5py
 
     with h5py.File(out / "measured.h5") as f:
         S, tt = f["S_m"][()], f["time_s"][()]
+        accel = f["accel_m_per_s2"][()]
+    assert np.abs(accel - 20 * volts).max() < 1e-5
     ok = np.isfinite(S)
     err = S[ok] - (wobble[ok] - wobble[ok].mean())
     assert np.abs(err - err.mean()).max() < 1e-6
