@@ -384,10 +384,13 @@ def _phase_refinement(t, u, teeth, p: PickupAngle, down) -> None:
         cp = np.concatenate([[0.0], np.cumsum(wk * dev)])
         # Bounded in time as well, by the same fraction of the tooth's own period: where the
         # member crawls, a window in phase alone would span a long time.
+        # The box in the reference's own phase (monotone): where the curve through the
+        # crossings is far off, the second pass's reference is not.
         half = np.sqrt(3.0) * fraction
-        lo = np.maximum(np.searchsorted(phase_s, phase_s - half * 2 * np.pi, side="left"),
+        ph = np.maximum.accumulate(reference)
+        lo = np.maximum(np.searchsorted(ph, ph - half * 2 * np.pi, side="left"),
                         np.searchsorted(tt, tt - half * period, side="left"))
-        hi = np.minimum(np.searchsorted(phase_s, phase_s + half * 2 * np.pi, side="right"),
+        hi = np.minimum(np.searchsorted(ph, ph + half * 2 * np.pi, side="right"),
                         np.searchsorted(tt, tt + half * period, side="right"))
         # At least two samples on either side: at a few samples per tooth a box of one
         # sample is that sample, and a sample at a crest is on either branch.
