@@ -73,8 +73,8 @@ def test_round_trip_matches_the_simulated_S_within_2_percent_of_B0(sinusoid_run,
     """The issue's must-show: S from the synthetic pickups against the element's S,
     within 2 % of B0 RMS over the start-up and the running window, without noise and at
     1 % noise (40 dB). A once-per-revolution pitch error (smooth within a tooth: what a
-    pickup sees between teeth is what the element uses). Measured: 0.4 % and 0.3 % without
-    noise, 1.3 % and 1.1 % at 1 %."""
+    pickup sees between teeth is what the element uses). Measured: 0.49 % and 0.34 %
+    without noise, 1.2 % and 1.2 % at 1 %."""
     result, pair, _ = sinusoid_run
     t, S = measured_S(result, pair, noise)
     S_sim = np.interp(t, result.t, result.signals["bevel_S_m"])
