@@ -204,7 +204,9 @@ def _mesh_info(args):
         from .scene import load_scene
 
         info = mesh_info_from_scene(load_scene(args.scene), args.gear)
-    elif sidecar.is_file() and len(given) < 4:
+    elif sidecar.is_file() and not all(k in given for k in ("pinion_teeth", "gear_teeth",
+                                                             "pinion_radius_m",
+                                                             "gear_radius_m")):
         info = mesh_info_from_json(sidecar)
         _say(f"gears: teeth and pitch radii from {sidecar}")
     else:
@@ -505,6 +507,8 @@ def _study_contrast(scene, out, args) -> int:
     if not scene.gears:
         raise GearsInputError(f"{scene.source}: gears: expected a gear mesh (the pickups "
                               "face its pinion and gear)")
+    if not args.noise_v >= 0:
+        raise GearsInputError(f"--noise-v: expected a noise level >= 0 [V], got {args.noise_v}")
     _say(f"gears study contrast: {scene.name!r} against itself with "
          + ", ".join(f"{k} x {v:g}" for k, v in PERTURBATION.items())
          + f", pickups with {args.noise_v:g} V noise; output in {out}/")

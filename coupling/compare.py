@@ -478,6 +478,10 @@ def compare(result_path, measured_path, out_dir, *, gear=None, backlash_m=None,
                               "the gear element's contact state (+1, -1, 0)")
     accel_name = _accel_signal(result, accel_signal, sim_path)
     m = _read_measured(meas_path)
+    # What `gears measure` doubted goes into the comparison's own record, said again.
+    measure_warnings = json.loads(_text(m.attrs.get("warnings", "[]")) or "[]")
+    for w in measure_warnings:
+        say(f"{meas_path}: the measurement carries a warning: {w}")
     B0 = _backlash(backlash_m, result, gear, m, sim_path)
     _check_teeth(result, gear, m, say)
     out = _out_dir(out_dir)
@@ -524,7 +528,7 @@ def compare(result_path, measured_path, out_dir, *, gear=None, backlash_m=None,
                                   rev_sim)}}}
 
     metrics = {"gear": gear, "inputs": {"result": str(sim_path), "measured": str(meas_path)},
-               "S_signal": S_name,
+               "S_signal": S_name, "measurement_warnings": measure_warnings,
                "window_s": [t0, t1], "B0_m": B0, "reference": m.reference,
                "samples": int(len(tc)),
                "sample_rate_Hz": {"simulated": 1.0 / dt_sim,

@@ -23,8 +23,19 @@ PERTURBATION = {"contact_stiffness": 1.2, "fan_loss": 1.5, "stall_torque": 0.95}
 
 
 def perturbed(scene: Scene, factors: dict) -> Scene:
-    """The scene with its first mesh's contact stiffness, the loss named 'fan' and the
-    motor's stall torque multiplied by ``factors`` (keys as in PERTURBATION)."""
+    """The scene with its first mesh's contact stiffness, the quadratic loss named 'fan'
+    and the motor's stall torque multiplied by ``factors`` (keys as in PERTURBATION); a
+    factor the scene has nothing to apply to is an error (the report would claim it)."""
+    from .errors import GearsInputError
+
+    if factors.get("fan_loss", 1.0) != 1.0 and not any(
+            l.name == "fan" and l.kind == "quadratic" for l in scene.losses):
+        raise GearsInputError(f"{scene.source}: losses: expected a quadratic loss named "
+                              "'fan' to perturb")
+    if factors.get("stall_torque", 1.0) != 1.0 and (scene.motor is None
+                                                    or scene.motor.stall_torque_Nm is None):
+        raise GearsInputError(f"{scene.source}: motor.stall_torque_Nm: expected a motor "
+                              "with a linear law to perturb")
     g = scene.gears[0]
     gears = (dataclasses.replace(g, contact_stiffness_N_per_m=g.contact_stiffness_N_per_m
                                  * factors.get("contact_stiffness", 1.0)),) + scene.gears[1:]
@@ -56,7 +67,7 @@ def contrast_study(scene: Scene, out_dir, noise_v: float = 0.01, sample_rate_hz:
     changes = {"output": dataclasses.replace(scene.output, paraview=False, state_interval_s=0.0)}
     if t_end is not None:
         changes["solver"] = dataclasses.replace(scene.solver, t_end_s=t_end)
-    if scene.housing is not None:
+    if scene.housing is not None and not scene.housing.modes_file:
         # One modes file for both runs: the perturbation leaves the housing alone.
         changes["housing"] = dataclasses.replace(
             scene.housing, modes_file=str((out / "housing-modes.h5").resolve()))
@@ -85,9 +96,14 @@ def contrast_study(scene: Scene, out_dir, noise_v: float = 0.01, sample_rate_hz:
     return {"compare": metrics, "loop": loop, "measure": report}
 
 
+def _num(value, fmt="{:.4g}", scale=1.0) -> str:
+    """A figure for the report; '—' where the comparison had none (no revolutions...)."""
+    return "—" if value is None else fmt.format(scale * value)
+
+
 def _row(name, d, key, scale=1.0, fmt="{:.4g}"):
-    sim, meas = d[key]["simulated"], d[key]["measured"]
-    return f"| {name} | {fmt.format(scale * sim)} | {fmt.format(scale * meas)} |"
+    return (f"| {name} | {_num(d[key]['simulated'], fmt, scale)} | "
+            f"{_num(d[key]['measured'], fmt, scale)} |")
 
 
 def write_report(path: Path, scene, factors, noise_v, sample_rate_hz, report, m, loop):
@@ -112,29 +128,30 @@ def write_report(path: Path, scene, factors, noise_v, sample_rate_hz, report, m,
         f"{len(report['gear']['doubled_pulses_removed_s'])} doubled; warnings: "
         + ("; ".join(report["warnings"]) or "none"),
         f"- the measurement against the S its own run's pickups saw (loop/): RMS "
-        f"{100 * loop['S_rms_difference_over_B0']:.2f} % of B0 — what the chain adds",
+        f"{_num(loop['S_rms_difference_over_B0'], '{:.2f}', 100)} % of B0 — what the chain adds",
         "",
         "## Model against measurement (compare/)", "",
         "| metric | model | measurement |", "|---|---|---|",
         _row("peak-to-peak of S (mm)", m, "S_peak_to_peak_m", 1e3),
-        f"| time in contact (from S) | {c['simulated']['from_S']['contact_time_fraction']:.3f} "
-        f"| {c['measured']['contact_time_fraction']:.3f} |",
+        f"| time in contact (from S) | "
+        f"{_num(c['simulated']['from_S']['contact_time_fraction'], '{:.3f}')} "
+        f"| {_num(c['measured']['contact_time_fraction'], '{:.3f}')} |",
         f"| impacts per pinion revolution (from S) | "
-        f"{c['simulated']['from_S']['impacts_per_revolution']:.3f} | "
-        f"{c['measured']['impacts_per_revolution']:.3f} |",
+        f"{_num(c['simulated']['from_S']['impacts_per_revolution'], '{:.3f}')} | "
+        f"{_num(c['measured']['impacts_per_revolution'], '{:.3f}')} |",
         f"| forward / reverse impacts (from S) | {c['simulated']['from_S']['forward_impacts']}"
         f" / {c['simulated']['from_S']['reverse_impacts']} | "
         f"{c['measured']['forward_impacts']} / {c['measured']['reverse_impacts']} |",
         f"| model's own contact state: time in contact, impacts/rev | "
-        f"{c['simulated']['from_contact_state']['contact_time_fraction']:.3f}, "
-        f"{c['simulated']['from_contact_state']['impacts_per_revolution']:.3f} | |",
+        f"{_num(c['simulated']['from_contact_state']['contact_time_fraction'], '{:.3f}')}, "
+        f"{_num(c['simulated']['from_contact_state']['impacts_per_revolution'], '{:.3f}')} | |",
     ]
     if "accel_rms_m_per_s2" in m:
         lines += [_row("housing acceleration RMS (m/s²)", m, "accel_rms_m_per_s2"),
                   _row("housing acceleration peak (m/s²)", m, "accel_peak_m_per_s2"),
                   _row("largest spectral peak (Hz)", m, "accel_spectral_peak_Hz", fmt="{:.0f}")]
-    lines += ["", f"RMS difference of S: {1e3 * m['S_rms_difference_m']:.4g} mm = "
-              f"{100 * m['S_rms_difference_over_B0']:.1f} % of B0 ({m['S_offset']}). A "
+    lines += ["", f"RMS difference of S: {_num(m['S_rms_difference_m'], scale=1e3)} mm = "
+              f"{_num(m['S_rms_difference_over_B0'], '{:.1f}', 100)} % of B0 ({m['S_offset']}). A "
               "rattle through the backlash is chaotic: a product that differs from its model "
               "falls out of step with it within a few impacts, so the pointwise difference "
               "is of the order of the rattle itself; the statistics above (travel, time in "
@@ -142,7 +159,7 @@ def write_report(path: Path, scene, factors, noise_v, sample_rate_hz, report, m,
               "what model and product can share."]
     if "accel_rms_difference_m_per_s2" in m:
         lines.append(f"RMS difference of the housing acceleration: "
-                     f"{m['accel_rms_difference_m_per_s2']:.4g} m/s².")
+                     f"{_num(m['accel_rms_difference_m_per_s2'])} m/s².")
     lines += ["", "Plots: " + ", ".join(f"compare/{f}" for f in m["files"]
                                         if f.endswith(".png")) +
               ", measured/measured_S.png, measured/measured_speed.png.", ""]

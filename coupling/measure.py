@@ -20,7 +20,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from .errors import GearsInputError
-from .pickups import PickupAngle, pickup_angle, read_signals, relative_displacement
+from .pickups import (DISTORTION_LIMIT, PickupAngle, pickup_angle, read_signals,
+                      relative_displacement)
 
 
 @dataclass(frozen=True)
@@ -60,8 +61,8 @@ def mesh_info_from_scene(scene, gear: str | None = None) -> MeshInfo:
         raise GearsInputError(f"{scene.source}: no gear mesh {gear!r} (it has "
                               f"{', '.join(meshes)})")
     g = meshes[gear]
-    return MeshInfo(g.pinion.teeth, g.gear.teeth, g.module_m * g.pinion.teeth / 2,
-                    g.module_m * g.gear.teeth / 2, g.backlash_m, gear)
+    r_p, r_g = g.module_m * g.pinion.teeth / 2, g.module_m * g.gear.teeth / 2  # rotor.gear
+    return MeshInfo(g.pinion.teeth, g.gear.teeth, r_p, r_g, g.backlash_m, gear)
 
 
 def mesh_info_from_json(path: Path) -> MeshInfo:
@@ -86,6 +87,9 @@ def _channel_report(p: PickupAngle, teeth: int) -> dict:
             "dropped_pulses_repaired_s": p.dropped, "doubled_pulses_removed_s": p.doubled,
             "doubtful_tooth_periods_s": [list(x) for x in p.unknown],
             "amplitude_V": p.amplitude, "noise_to_amplitude": p.noise_ratio,
+            "offset_V": p.offset, "waveform_departure_from_sine": p.waveform_distortion,
+            "angle_between_passes": "from the waveform's phase" if p.angle_samples is not None
+            else "interpolated through the passes",
             "fastest_tooth_period_s": float(dt.min()), "slowest_tooth_period_s": float(dt.max())}
 
 
@@ -93,7 +97,10 @@ def _speed_at(t, p: PickupAngle) -> np.ndarray:
     """Speed [rad/s] at the sample times: the mean over each tooth period, interpolated
     between the periods' middles; NaN outside the passes."""
     tm, w = p.speed()
-    return np.interp(t, tm, w, left=np.nan, right=np.nan)
+    out = np.interp(t, tm, w, left=np.nan, right=np.nan)
+    for a, b in p.unknown:                  # a standstill or reversal: not this speed
+        out[(t >= a) & (t <= b)] = np.nan
+    return out
 
 
 def _consistency(t, S, info: MeshInfo) -> list[str]:
@@ -147,6 +154,11 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
                               reference_m)
     warnings = _consistency(t, S, info)
     for name, p in (("pinion", pinion), ("gear", gear)):
+        if p.waveform_distortion > DISTORTION_LIMIT:
+            warnings.append(f"{name}: the waveform departs from a sine by "
+                            f"{100 * p.waveform_distortion:.2g} % RMS: the angle between "
+                            "tooth passes is interpolated through them (it resolves only "
+                            "motion slower than the tooth-pass rate)")
         if p.unknown:
             warnings.append(f"{name}: {len(p.unknown)} tooth periods with a weak or one-sided "
                             f"waveform from t = {p.unknown[0][0]:.6g} s (a standstill, a "
@@ -191,6 +203,11 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
                 f.attrs[k] = v
         f.attrs["reference"] = "mean" if reference_m is None else "level"
         f.attrs["source"] = signals_path.name
+        # What made S doubtful, for `gears compare` to say (JSON: HDF5 attributes hold no
+        # lists of pairs).
+        f.attrs["warnings"] = json.dumps(warnings)
+        f.attrs["unknown_intervals_s"] = json.dumps(
+            sorted([list(x) for x in pinion.unknown + gear.unknown]))
     if plots:
         files += _plots(t, S, pinion, gear, info, out_dir)
     report["files"] = [p.name for p in files]

@@ -21,6 +21,7 @@ Units: SI (s, rad, m, V).
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,6 +59,8 @@ class PickupAngle:
     angle_samples: np.ndarray | None = None
     noise_ratio: float = 0.0           # noise std / waveform amplitude, estimated
     amplitude: float = 0.0             # waveform amplitude [V], median over the teeth
+    offset: float = 0.0                # the signal's offset [V], removed
+    waveform_distortion: float = 0.0   # RMS departure of the waveform from a sine [-]
 
     def angle(self, t) -> np.ndarray:
         """Angle [rad] at times ``t`` [s], NaN where it is not known."""
@@ -140,18 +143,43 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
     sample (:func:`_phase_refinement`). Repairs and doubtful stretches are reported through
     ``say`` and kept in the result; what cannot be told apart is an error."""
     t, u = np.asarray(t, float), np.asarray(u, float)
-    if len(t) < 16 or len(u) != len(t) or np.any(np.diff(t) <= 0):
+    if not np.all(np.isfinite(t)):
+        raise GearsInputError(f"{name}: a time is not a number (sample "
+                              f"{int(np.argmax(~np.isfinite(t)))})")
+    if len(t) < 16 or len(u) != len(t) or not np.all(np.diff(t) > 0):
         raise GearsInputError(f"{name}: expected at least 16 samples at increasing times")
     bad = ~np.isfinite(u)
     if bad.any():
         raise GearsInputError(f"{name}: the signal is not a number at t = "
                               f"{t[np.argmax(bad)]:.6g} s ({int(bad.sum())} samples)")
-    amplitude = np.percentile(np.abs(u), 95)
-    hyst = 0.3 * amplitude
-    up = _schmitt(u, hyst)
-    if len(up) < 4 or amplitude == 0.0:
-        raise GearsInputError(f"{name}: fewer than 4 tooth passes found (is the member "
-                              "turning, and is this the pickup channel?)")
+    amplitude = np.percentile(np.abs(u - np.median(u)), 95)
+    offset = np.median(u)
+    for _ in range(3):
+        # A WAV file's unsigned samples sit at mid-range, a pickup's conditioning may add
+        # a bias; the crossings of an offset waveform are not at its phase 0. The offset is
+        # the mean of the signal over whole periods (a period's ends are crossings, where a
+        # partial sample weighs nothing), over the periods found so far, and the average
+        # of the periods between upward and between downward crossings: a
+        # time mean is not a phase mean when the speed changes, but the error of the one
+        # is minus that of the other to first order in the acceleration.
+        hyst = 0.3 * amplitude
+        up = _schmitt(u - offset, hyst)
+        if len(up) < 4 or amplitude == 0.0:
+            raise GearsInputError(f"{name}: fewer than 4 tooth passes found (is the member "
+                                  "turning, and is this the pickup channel?)")
+        dn = _schmitt(u - offset, hyst, rising=False)
+        if len(dn) < 4:
+            break
+        from scipy.stats import trim_mean
+
+        # Trimmed: a few odd periods do not move it; a mean: the sampling's pattern over
+        # the periods (few samples a period) averages out, which a median's would not.
+        mean = 0.5 * sum(float(trim_mean(np.add.reduceat(u, c)[:-1] / np.diff(c), 0.1))
+                         for c in (up, dn))
+        if abs(mean - offset) < 1e-3 * amplitude:
+            break
+        offset = mean
+    u = u - offset if abs(offset) > 1e-3 * amplitude else u
     rough = _root(t, u, up)
     fs = 1.0 / np.median(np.diff(t))
     samples_per_tooth = fs * np.median(np.diff(rough))
@@ -167,7 +195,7 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
     down = _refine(t, -u, _schmitt(u, hyst, rising=False), half_window)
     times, dropped, doubled = _repair(times, down, name)
     angles = 2 * np.pi / teeth * np.arange(len(times))
-    out = PickupAngle(times, angles, dropped, doubled)
+    out = PickupAngle(times, angles, dropped, doubled, offset=float(offset))
     out.unknown = _weak_teeth(t, u, times, dropped)
     if refine:
         _phase_refinement(t, u, teeth, out, down)
@@ -175,6 +203,11 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
         if dropped or doubled:
             say(f"{name}: repaired {len(dropped)} dropped and {len(doubled)} doubled tooth "
                 "passes (times in the report)")
+        if out.waveform_distortion > DISTORTION_LIMIT:
+            say(f"{name}: the waveform departs from a sine by "
+                f"{100 * out.waveform_distortion:.2g} % RMS: the angle between tooth passes "
+                "is interpolated through them, not read from the waveform (it resolves "
+                "only motion slower than the tooth-pass rate)")
         if out.unknown:
             a, b = out.unknown[0]
             say(f"{name}: {len(out.unknown)} tooth periods with a weak or one-sided waveform "
@@ -281,6 +314,29 @@ def _extremum(t, u, i0, i1, sign):
     return tc, i0 + int(np.searchsorted(t[i0:i1], tc, side="right"))
 
 
+DISTORTION_LIMIT = 0.005   # RMS departure from a sine above which the phase is not read
+
+
+def _distortion(phase, x, steady, samples_per_tooth: float) -> float:
+    """RMS departure [-] from sin(phase) of the waveform x = u / A, from the samples of
+    steady teeth (where ``phase`` through the passes is exact): a Fourier series of up to
+    7 harmonics (fewer than half the samples per tooth: no aliasing) and an offset, fitted
+    by least squares; 0 when the steady teeth are too few to tell."""
+    sel = np.flatnonzero(steady)
+    harmonics = min(7, int(samples_per_tooth / 2) - 1)
+    if len(sel) < 2000 or harmonics < 2:
+        return 0.0
+    sel = sel[:: max(len(sel) // 200_000, 1)]
+    th = np.mod(phase[sel], 2 * np.pi)
+    h = np.arange(1, harmonics + 1)
+    X = np.concatenate([np.sin(np.outer(th, h)), np.cos(np.outer(th, h)),
+                        np.ones((len(th), 1))], axis=1)
+    c, *_ = np.linalg.lstsq(X, x[sel], rcond=None)
+    c[0] -= 1.0                                     # the departure from sin(theta)
+    # Parseval: the mean square of a Fourier series is half the sum of its squares.
+    return float(np.sqrt(0.5 * np.sum(c[:-1] ** 2) + c[-1] ** 2))
+
+
 def _phase_refinement(t, u, teeth, p: PickupAngle, down) -> None:
     """The angle at every sample, from the waveform's own phase, u = A sin(N phi).
 
@@ -347,6 +403,20 @@ def _phase_refinement(t, u, teeth, p: PickupAngle, down) -> None:
     amp = np.where(np.isfinite(amp), amp, np.nanmedian(amp))
     amp = np.array([np.median(amp[max(0, i - 2):i + 3]) for i in range(n)])
     A = amp[k]
+    # The waveform must be the sine the phase is read from: on teeth of steady speed
+    # (intervals within 0.5 % of both neighbours') the phase through the passes alone is
+    # exact, and a Fourier series fitted there shows the shape. A pickup whose pulse is no
+    # sine keeps the angle through its passes.
+    period_k = np.diff(times)
+    steady = clean.copy()
+    steady[1:-1] &= (np.abs(period_k[1:-1] / period_k[:-2] - 1) < 0.005) & \
+        (np.abs(period_k[1:-1] / period_k[2:] - 1) < 0.005)
+    steady[[0, -1]] = False
+    phase_up = PchipInterpolator(times, 2 * np.pi * np.arange(len(times)))(tt)
+    p.waveform_distortion = _distortion(phase_up, uu / A, steady[k],
+                                        float(np.median(period_k)) / float(np.median(np.diff(t))))
+    if p.waveform_distortion > DISTORTION_LIMIT:
+        return
     # The raw phase on each clean tooth's quarters, and its weight.
     asin = np.arcsin(np.clip(uu / A, -1.0, 1.0))
     raw = phase_s.copy()
@@ -437,8 +507,11 @@ def relative_displacement(t, pinion: PickupAngle, gear: PickupAngle, r_p: float,
     """S(t) [m] on the pinion's pitch circle, r_p phi_p - r_g phi_g, with its mean removed
     (or shifted so that its mean is ``reference_m``); NaN where either angle is unknown."""
     S = r_p * pinion.angle(t) - r_g * gear.angle(t)
-    mean = np.nanmean(S)
-    return S - mean + (reference_m or 0.0)
+    known = np.isfinite(S)
+    if not known.any():
+        raise GearsInputError("S is known nowhere: the two pickups' tooth passes do not "
+                              "overlap in time")
+    return S - np.mean(S[known]) + (reference_m or 0.0)
 
 
 # ------------------------------------------------------------------ the simulated side
@@ -507,6 +580,8 @@ def write_signals(signals: dict, path) -> None:
         from scipy.io import wavfile
 
         t = signals["time_s"]
+        # A WAV file holds an integer rate and starts at 0: runs start at 0, and the
+        # scene's sample rate should be a whole number of Hz.
         rate = int(round(1.0 / np.median(np.diff(t))))
         data = np.column_stack([signals[c] for c in signals if c != "time_s"])
         wavfile.write(path, rate, data.astype(np.float32))
@@ -531,25 +606,36 @@ def read_signals(path) -> dict:
     if path.suffix.lower() == ".wav":
         from scipy.io import wavfile
 
-        rate, data = wavfile.read(path)
+        try:
+            rate, data = wavfile.read(path)
+        except (ValueError, OSError) as exc:
+            raise GearsInputError(f"{path}: expected a WAV file ({exc})") from None
         data = np.asarray(data, float).reshape(len(data), -1)
-        if data.shape[1] < 2:
-            raise GearsInputError(f"{path}: expected at least 2 channels (pinion, gear)")
+        if data.shape[1] < 2 or len(data) < 16:
+            raise GearsInputError(f"{path}: expected at least 2 channels (pinion, gear) and "
+                                  f"16 samples, found {data.shape[1]} and {len(data)}")
         out = {"time_s": np.arange(len(data)) / float(rate), "pinion_V": data[:, 0],
                "gear_V": data[:, 1]}
         if data.shape[1] > 2:
             out["accel_m_per_s2"] = data[:, 2]
         return out
     try:
-        names = path.read_text().splitlines()[0].split(",")
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except (ValueError, IndexError) as exc:
+        lines = path.read_text().splitlines()
+        names = [n.strip() for n in lines[0].split(",")] if lines else []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)      # no rows: said below
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (ValueError, UnicodeDecodeError) as exc:
         raise GearsInputError(f"{path}: expected CSV with a header line and numbers ({exc})") \
             from None
-    names = [n.strip() for n in names]
     for need in ("time_s", "pinion_V", "gear_V"):
         if need not in names:
-            raise GearsInputError(f"{path}: expected a column {need!r} (it has {', '.join(names)})")
+            raise GearsInputError(f"{path}: expected a column {need!r} in the header line "
+                                  f"(it has {', '.join(names) or 'none'})")
+    if data.shape[0] < 16 or data.shape[1] != len(names):
+        raise GearsInputError(f"{path}: expected at least 16 rows of {len(names)} numbers "
+                              f"(the header's columns), found {data.shape[0]} rows of "
+                              f"{data.shape[1]}")
     return {n: data[:, i] for i, n in enumerate(names)}
 
 
@@ -585,6 +671,8 @@ def write_run_pickups(scene, result, out_dir, say=None) -> list:
         sensor = spec.accelerometer or scene.housing.sensors[0].name
         accel = f"housing_{sensor}_accel_{spec.accelerometer_axis}_m_per_s2"
         if accel not in result.signals:
+            if say:
+                say(f"pickup signals: no accelerometer channel ({accel} was not recorded)")
             accel = None
     signals = pickup_signals(result, pair, spec.sample_rate_Hz, spec.amplitude_V,
                              spec.noise_V, spec.seed, accel)

@@ -239,3 +239,19 @@ def test_contrast_study_end_to_end(tmp_path):
                - c["from_contact_state"]["contact_time_fraction"]) < 0.03
     report = (out / "report.md").read_text()
     assert "impacts per pinion revolution" in report and "what the chain adds" in report
+
+
+def test_gears_compare_from_the_command_line(sinusoid_run, tmp_path, capsys):
+    """`gears compare RUN MEASURED` with the S the run's pickups saw: exit 0, compare.json
+    and the S plots, the RMS difference within 2 % of B0 (the round trip), the metrics
+    printed one per line."""
+    result, pair, run_dir = sinusoid_run
+    meas = tmp_path / "meas"
+    assert main(["measure", str(run_dir / "pickups.csv"), "-o", str(meas), "--no-plots"]) == 0
+    out = tmp_path / "cmp"
+    assert main(["compare", str(run_dir), str(meas), "-o", str(out),
+                 "--S-signal", "bevel_S_at_pickups_m"]) == 0
+    m = json.loads((out / "compare.json").read_text())
+    assert m["S_rms_difference_over_B0"] < 0.02 and m["measurement_warnings"] == []
+    assert (out / "compare_S.png").stat().st_size > 0
+    assert "S_rms_difference_over_B0" in capsys.readouterr().err

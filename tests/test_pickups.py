@@ -22,16 +22,15 @@ def test_angle_at_constant_and_rising_speed():
     with a start-up's acceleration of 1e4 rad/s^2 (tooth passes from a cubic root fit, the
     phase between them from the waveform). The need: 2 % of the grinder's B0 = 0.29 mm on
     a 7 mm pitch radius is 8e-4 rad."""
-    for accel, noise, tol in ((0.0, 0.0, 5e-6), (1e4, 0.0, 5e-6)):
-        t, angle, u = constant_speed(noise=noise, accel=accel)
+    for accel in (0.0, 1e4):
+        t, angle, u = constant_speed(accel=accel)
         p = pickup_angle(t, u, TEETH)
         assert not p.dropped and not p.doubled
         inside = (t > p.pass_times[0]) & (t < p.pass_times[-1])
         measured = p.angle(t[inside])
         err = measured - angle[inside]
         err -= err.mean()                         # the first pass sets the origin
-        print(accel, noise, np.abs(err).max())
-        assert np.abs(err).max() < tol
+        assert np.abs(err).max() < 5e-6, (accel, np.abs(err).max())
 
 
 def test_relative_displacement_of_two_members_in_mesh():
@@ -53,7 +52,8 @@ def test_relative_displacement_of_two_members_in_mesh():
 def test_dropped_and_doubled_pulses_are_repaired_and_reported():
     """A tooth whose pulse is missing (signal held low for one period) is filled in and
     reported with its time; a glitch that makes an extra crossing is removed and reported;
-    either way the angle stays within 1e-3 rad of the truth."""
+    either way the angle stays within 2e-5 rad of the truth (measured 2.6e-6 and 2.9e-6:
+    the repaired periods keep the curve through their passes)."""
     t, angle, u = constant_speed()
     period = 2 * np.pi / TEETH / OMEGA
     gap = (t > 0.02) & (t < 0.02 + period)
@@ -69,7 +69,7 @@ def test_dropped_and_doubled_pulses_are_repaired_and_reported():
     for m in (p, q):
         inside = (t > m.pass_times[0]) & (t < m.pass_times[-1])
         err = m.angle(t[inside]) - angle[inside]
-        assert np.abs(err - err.mean()).max() < 1e-3
+        assert np.abs(err - err.mean()).max() < 2e-5
 
 
 def test_sample_rate_near_the_tooth_pass_limit_is_an_error():
@@ -138,8 +138,9 @@ def test_a_real_slow_down_is_not_taken_for_a_dropped_pulse():
 def test_a_reversal_is_reported_never_a_silently_wrong_S(tmp_path):
     """The pinion turns back by 1.3 teeth and on again (a single pickup cannot see the
     direction: its crossings count on as if it went forward). `gears measure` must not
-    hand out that S as good: it warns (exit code 1) that S left the backlash band by a
-    quarter of a tooth pitch or more, from a time near the reversal."""
+    hand out that S as good: it warns (exit code 1) that S travels over 0.9 of a tooth
+    pitch (a tooth counted more or less), or that tooth periods are one-sided, at a time
+    within 5 ms of the reversal (40 to 45 ms)."""
     from coupling.cli import main
 
     t = np.arange(0.0, 0.1, 1.0 / FS)
@@ -169,4 +170,75 @@ def test_a_signal_that_is_not_a_number_is_an_error():
     u = u.copy()
     u[1234] = np.nan
     with pytest.raises(GearsInputError, match=r"pinion: the signal is not a number at t = "):
+        pickup_angle(t, u, TEETH, "pinion")
+
+
+def test_an_offset_signal_is_read_as_well_as_a_centred_one():
+    """A DC offset (a pickup's bias; 128 counts in an unsigned 8-bit WAV) shifts the
+    crossings of the waveform off its phase 0 if left in. Removed (the mean over whole
+    periods, found from the passes): offsets of 0.05, 0.2 and 128 times the amplitude give
+    the angle within 3e-4 rad at every sample (measured 1.4e-4: the offset's estimate
+    is off by 7e-4 of the amplitude under a 100 Hz torsional wobble), the offset within
+    2e-3 of the amplitude."""
+    t = np.arange(0.0, 0.1, 1.0 / FS)
+    angle = 0.1 + OMEGA * t + 0.002 * np.sin(2 * np.pi * 100 * t)
+    for dc in (0.05, 0.2, 128.0):
+        p = pickup_angle(t, np.sin(TEETH * angle) + dc, TEETH)
+        assert p.offset == pytest.approx(dc, abs=2e-3)
+        a = p.angle(t)
+        ok = np.isfinite(a)
+        err = a[ok] - angle[ok]
+        assert np.abs(err - err.mean()).max() < 3e-4
+
+
+def test_a_waveform_that_is_no_sine_is_not_read_as_one():
+    """The phase between passes is read from the waveform as from a sine; a pickup pulse
+    with 10 % third harmonic (RMS departure 0.1 / sqrt 2 = 7.1 %, closed form) read so
+    would be off by 20 % of B0. Detected (within 5 % of 7.1 %), reported, and the angle
+    taken through the passes alone: within 1e-4 rad at constant speed with a 100 Hz
+    wobble (measured 2.9e-5). A 1 % harmonic is caught too (0.71 %, above the 0.5 %
+    limit)."""
+    t = np.arange(0.0, 0.1, 1.0 / FS)
+    angle = 0.1 + OMEGA * t + 0.002 * np.sin(2 * np.pi * 100 * t)
+    for h3, expected in ((0.1, 0.1 / np.sqrt(2)), (0.01, 0.01 / np.sqrt(2))):
+        said = []
+        p = pickup_angle(t, np.sin(TEETH * angle) + h3 * np.sin(3 * TEETH * angle), TEETH,
+                         "pinion", say=said.append)
+        assert p.waveform_distortion == pytest.approx(expected, rel=0.05)
+        assert p.angle_samples is None
+        assert any("departs from a sine" in m for m in said)
+        a = p.angle(t)
+        ok = np.isfinite(a)
+        err = a[ok] - angle[ok]
+        assert np.abs(err - err.mean()).max() < 1e-4
+
+
+@pytest.mark.parametrize("content, match", [
+    ("time_s,pinion_V,gear_V,extra\n" + "0,0,0\n" * 20, "rows of 4 numbers"),
+    ("time_s,pinion_V,gear_V\n", "at least 16 rows"),
+    ("time,pinion,gear\n" + "0,0,0\n" * 20, "a column 'time_s'"),
+    ("time_s,pinion_V,gear_V\n" + "0,a,0\n" * 20, "CSV with a header line and numbers"),
+])
+def test_pickup_files_that_are_not_what_they_should_be(tmp_path, content, match):
+    """Bad pickup files: an error that names the file and what was expected, never a
+    traceback."""
+    from coupling.pickups import read_signals
+
+    path = tmp_path / "signals.csv"
+    path.write_text(content)
+    with pytest.raises(GearsInputError, match=match) as err:
+        read_signals(path)
+    assert "signals.csv" in str(err.value)
+
+
+def test_a_wav_that_is_no_wav_and_a_time_that_is_nan(tmp_path):
+    from coupling.pickups import read_signals
+
+    (tmp_path / "x.wav").write_bytes(b"not a riff file at all")
+    with pytest.raises(GearsInputError, match="x.wav: expected a WAV file"):
+        read_signals(tmp_path / "x.wav")
+    t, angle, u = constant_speed()
+    t = t.copy()
+    t[100] = np.nan
+    with pytest.raises(GearsInputError, match="a time is not a number"):
         pickup_angle(t, u, TEETH, "pinion")
