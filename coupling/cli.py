@@ -117,6 +117,10 @@ def describe_scene(scene) -> str:
             f"{h.suspension_damping_ratio:g})" if h.suspension_frequency_Hz else "free"))
         left.append(f"the housing's FE model: only its modes file is used (computed with "
                     "FEniCSx only when missing or stale)")
+    pk = scene.output.pickups
+    if pk is not None:
+        lines.append(f"pickups: facing {pk.gear}'s pinion and gear, {pk.sample_rate_Hz:g} Hz, "
+                     f"noise {pk.noise_V:g} V on {pk.amplitude_V:g} V, into {pk.file}")
     if lay.torsion_only:
         left.append("torsion only: no axial, lateral or bending DOFs; bearings carry no torque "
                     "and are left out; Delta B = 0")

@@ -255,3 +255,20 @@ def test_gears_compare_from_the_command_line(sinusoid_run, tmp_path, capsys):
     assert m["S_rms_difference_over_B0"] < 0.02 and m["measurement_warnings"] == []
     assert (out / "compare_S.png").stat().st_size > 0
     assert "S_rms_difference_over_B0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("table, key", [
+    ('gear = "spur"', "output.pickups.gear"),
+    ('gear = "bevel"\nfile = "out/pickups.txt"', "output.pickups.file"),
+    ('gear = "bevel"\nnoise_V = -0.1', "output.pickups.noise_V"),
+    ('gear = "bevel"\naccelerometer = "fan"', "output.pickups.accelerometer"),
+])
+def test_pickup_keys_are_checked(table, key):
+    """[output.pickups] with a mesh, a file, a noise or a sensor that is not there: a
+    scene error naming the key."""
+    from coupling.errors import SceneError
+    from coupling.scene import builtin_scenes, parse_scene
+
+    text = builtin_scenes()["grinder-rigid"].read_text() + "\n[output.pickups]\n" + table + "\n"
+    with pytest.raises(SceneError, match=key.replace(".", r"\.")):
+        parse_scene(text, "grinder-rigid-pickups.toml")
