@@ -234,7 +234,8 @@ def cmd_measure(args) -> int:
          f"{info.pinion_radius_m:g} m; gear {info.gear_teeth} teeth, r = "
          f"{info.gear_radius_m:g} m; output in {out}/")
     report = measure(args.signals, out, info, args.reference_m, plots=not args.no_plots,
-                     accel_scale=args.accel_scale, say=_say)
+                     accel_scale=args.accel_scale, waveform_phase=not args.passes_only,
+                     say=_say)
     for member in ("pinion", "gear"):
         r = report[member]
         _say(f"  {member}: {r['tooth_passes']} tooth passes from {r['first_pass_s']:.6g} to "
@@ -657,6 +658,10 @@ def parser() -> argparse.ArgumentParser:
     me.add_argument("--accel-scale", type=float, default=1.0,
                     help="[m/s^2] per unit of the accelerometer channel (default 1: a CSV "
                          "column in m/s^2; a WAV file holds counts or volts)")
+    me.add_argument("--passes-only", action="store_true",
+                    help="interpolate the angle through the tooth passes instead of reading "
+                         "it from the waveform between them (steadier on a noisy signal when "
+                         "nothing moves faster than the tooth-pass rate; misses what does)")
     me.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     me.set_defaults(func=cmd_measure)
 

@@ -133,14 +133,16 @@ def _consistency(t, S, info: MeshInfo) -> list[str]:
 
 
 def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = None,
-            plots: bool = True, accel_scale: float = 1.0,
+            plots: bool = True, accel_scale: float = 1.0, waveform_phase: bool = True,
             say: Callable[[str], None] = print) -> dict:
     """Turn the pickup signals in ``signals_path`` into S(t), the angles and the speeds;
     write measured.h5, measure.json and the plots into ``out_dir``; return the report.
 
     ``reference_m``: the mean level S is shifted to [m]; default: its mean removed.
     ``accel_scale``: [m/s^2] per unit of the accelerometer channel (a WAV file carries
-    counts or volts, not m/s^2)."""
+    counts or volts, not m/s^2). ``waveform_phase``: read the angle between passes from
+    the waveform (resolves motion faster than the tooth-pass rate), else interpolate it
+    through the passes (steadier when nothing fast happens and the signal is noisy)."""
     import h5py
 
     signals_path = Path(signals_path)
@@ -148,8 +150,10 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
     sig = read_signals(signals_path)
     t = np.asarray(sig["time_s"], float)
     where = str(signals_path)
-    pinion = pickup_angle(t, sig["pinion_V"], info.pinion_teeth, f"{where}: pinion_V", say)
-    gear = pickup_angle(t, sig["gear_V"], info.gear_teeth, f"{where}: gear_V", say)
+    pinion = pickup_angle(t, sig["pinion_V"], info.pinion_teeth, f"{where}: pinion_V", say,
+                          refine=waveform_phase)
+    gear = pickup_angle(t, sig["gear_V"], info.gear_teeth, f"{where}: gear_V", say,
+                        refine=waveform_phase)
     S = relative_displacement(t, pinion, gear, info.pinion_radius_m, info.gear_radius_m,
                               reference_m)
     warnings = _consistency(t, S, info)

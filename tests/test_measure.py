@@ -272,3 +272,38 @@ def test_pickup_keys_are_checked(table, key):
     text = builtin_scenes()["grinder-rigid"].read_text() + "\n[output.pickups]\n" + table + "\n"
     with pytest.raises(SceneError, match=key.replace(".", r"\.")):
         parse_scene(text, "grinder-rigid-pickups.toml")
+
+
+def test_passes_only_between_teeth(tmp_path):
+    """`gears measure --passes-only`: the angle interpolated through the tooth passes. With
+    nothing faster than the tooth-pass rate (a 50 um, 200 Hz wobble of S at constant
+    speed) and 1 % noise it is steadier than the waveform's phase (RMS error of S 1.4 um
+    against 2.6 um: the phase reads noise the passes average), which is why the choice is
+    the user's; both within 5 um of the closed-form S, and the report says which was
+    used."""
+    fs, w = 200_000, 600.0
+    t = np.arange(0, 0.1, 1 / fs)
+    wobble = 50e-6 * np.sin(2 * np.pi * 200 * t)
+    phi_p, phi_g = w * t + wobble / 0.007, w * t * 14 / 35
+    rng = np.random.default_rng(3)
+    path = tmp_path / "signals.csv"
+    np.savetxt(path, np.c_[t, np.sin(14 * phi_p) + 0.01 * rng.standard_normal(len(t)),
+                           np.sin(35 * phi_g) + 0.01 * rng.standard_normal(len(t))],
+               delimiter=",", header="time_s,pinion_V,gear_V", comments="")
+    import h5py
+
+    errs = {}
+    for extra in ([], ["--passes-only"]):
+        out = tmp_path / ("m" + "".join(extra))
+        assert main(["measure", str(path), "-o", str(out), "--pinion-teeth", "14",
+                     "--gear-teeth", "35", "--pinion-radius-m", "0.007", "--gear-radius-m",
+                     "0.0175", "--no-plots"] + extra) == 0
+        with h5py.File(out / "measured.h5") as f:
+            S = f["S_m"][()]
+        ok = np.isfinite(S)
+        d = S[ok] - (wobble[ok] - wobble[ok].mean())
+        errs[bool(extra)] = float(np.std(d - d.mean()))
+        report = json.loads((out / "measure.json").read_text())
+        assert report["pinion"]["angle_between_passes"] == (
+            "interpolated through the passes" if extra else "from the waveform's phase")
+    assert errs[True] < errs[False] < 5e-6
