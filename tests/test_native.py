@@ -2,8 +2,10 @@
 
 Reference: the Python engine (rotor.integrators.integrate with NewmarkStepper and
 coupling.results.Recorder), run on the same scenes. Tolerance: every recorded signal
-within 1e-9 of its peak, identical time grids, step, iteration, halving and factorization
-counts, and the same failure message word for word for a run that stops.
+within 1e-9 of its peak, identical time grids, step, halving and factorization counts,
+iteration counts equal (native-exact) or apart by one at round-off-decided steps only
+(native, at most 1 % of the steps), and the same failure message word for word for a run
+that stops.
 
 Two native modes are checked. ``native`` (sparse products, the Woodbury solver) sums in
 another order than numpy's BLAS, so it agrees to round-off (observed about 1e-11 of the
@@ -25,8 +27,9 @@ first 0.5 s, the first at t = 137.1 ms; the native fast mode differs from it at 
 first at the same 137.1 ms. The motion changes by the last correction only (1e-14
 relative at that step; the signals stay within 1e-9 for a few tenths of a second, and over
 the grinder's whole 2 s start-up within 6e-8 of their peaks, the summary figures to six
-digits). The fast mode's windows below end before the first such step; native-exact
-cannot have them.
+digits). Which steps those are depends on the CPU's BLAS kernels: on one machine the fast
+mode's windows below ended before the first of them, on another (AMD EPYC) the fast mode
+took one iteration more at jeffcott's t = 39.4 ms. native-exact cannot have them.
 
 The kernel is the one in build/ (./gears builds it); when it is missing the test builds
 it in a temporary folder with CMake, and skips only when there is no compiler.
@@ -99,20 +102,36 @@ def assert_same_run(py, py_stats, nat, nat_stats):
     exact mode, the states and the energy audit bit for bit."""
     assert list(nat.signals) == list(py.signals)
     assert np.array_equal(nat.t, py.t)
+    exact = nat.meta["engine"] == "native-exact"
     for name, ref in py.signals.items():
         got = nat.signals[name]
         assert got.shape == ref.shape, name
         assert np.all(np.isfinite(got)), name
+        if name == "iterations":
+            continue                                # a count: checked below
         peak = np.max(np.abs(ref))
         err = np.max(np.abs(got - ref))
         assert err <= RTOL * peak or (peak == 0.0 and err == 0.0), \
             f"{name}: largest difference {err:.3g} against a peak of {peak:.3g}"
-    assert np.array_equal(nat.signals["iterations"], py.signals["iterations"])
-    for key in ("steps", "iterations", "halvings", "factorizations", "max_iterations",
-                "status", "message"):
+    # Iteration counts: the exact mode's are the reference's. The fast mode may take one
+    # iteration more or less where round-off decides the convergence test (module
+    # docstring); which steps those are depends on the CPU's BLAS kernels (jeffcott's
+    # t = 39.4 ms on an AMD EPYC). Only there: one iteration, at most 1 % of the steps.
+    it_nat, it_py = nat.signals["iterations"], py.signals["iterations"]
+    flips = np.abs(it_nat - it_py)
+    if exact:
+        assert np.array_equal(it_nat, it_py)
+    else:
+        assert flips.max(initial=0) <= 1 and np.count_nonzero(flips) <= 0.01 * len(flips), \
+            f"iteration counts differ at {np.count_nonzero(flips)} of {len(flips)} samples"
+    for key in ("steps", "halvings", "factorizations", "status", "message"):
         assert getattr(nat_stats, key) == getattr(py_stats, key), key
+    slack = {"iterations": 0.01 * py_stats.steps, "max_iterations": 1}
+    for key in slack:
+        assert abs(getattr(nat_stats, key) - getattr(py_stats, key)) <= (0 if exact else
+                                                                        slack[key]), key
     assert nat_stats.t_end == py_stats.t_end
-    if nat.meta["engine"] == "native-exact":
+    if exact:
         assert np.array_equal(nat.states["q"], py.states["q"])
         for name, ref in py.signals.items():
             if not name.startswith("housing_"):      # phi @ a[idx]: numpy's batched matmul

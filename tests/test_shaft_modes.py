@@ -134,24 +134,29 @@ def end_constraints(model, bc):
 
 def bending_frequencies(shaft, bc, n_modes=4):
     """The lowest ``n_modes`` elastic bending frequencies [rad/s] of one shaft with end
-    conditions bc, solved in each bending plane, (v, theta_z) and (w, theta_y), separately.
+    conditions bc, in the (v, theta_z) plane.
 
     Each plane's DOFs are checked to be exactly decoupled from everything else (axial,
-    torsion, other plane); both planes must give the same frequencies (1e-9 relative);
-    the two rigid-body modes per plane of the free-free case are skipped."""
+    torsion, other plane), and the (w, theta_y) plane's M and K to be the (v, theta_z)
+    plane's under the sign change theta_y = -theta_z, bit for bit, so both planes have the
+    same frequencies by construction. (Comparing the two planes' eigenvalues instead is
+    decided by round-off: eigh's error on the lowest one is about eps * w_max^2 / w_1^2,
+    1e-9 relative on a 32-element mesh, and it depends on the BLAS kernels of the CPU.)
+    The two rigid-body modes per plane of the free-free case are skipped."""
     model = assemble([shaft], [])
     cons = end_constraints(model, bc)
     n_rigid = RIGID_MODES[bc] // 2
-    out = []
-    for plane in (("v", "theta_z"), ("w", "theta_y")):
+    planes = (("v", "theta_z"), ("w", "theta_y"))
+    for plane in planes:
         assert_decoupled(model, subset(model, "s", plane))
-        idx = subset(model, "s", plane, cons)
-        w2 = sl.eigh(model.K[np.ix_(idx, idx)], model.M[np.ix_(idx, idx)], eigvals_only=True)
-        if n_rigid:
-            assert np.all(np.abs(w2[:n_rigid]) < 1e-8 * w2[n_rigid])
-        out.append(np.sqrt(w2[n_rigid:n_rigid + n_modes]))
-    np.testing.assert_allclose(out[1], out[0], rtol=1e-9)
-    return out[0]
+    iv, iw = (subset(model, "s", plane, cons) for plane in planes)
+    sign = np.array([-1.0 if model.layout.names[i].endswith("theta_z") else 1.0 for i in iv])
+    for X in (model.M, model.K):
+        assert np.array_equal(X[np.ix_(iw, iw)], sign[:, None] * X[np.ix_(iv, iv)] * sign)
+    w2 = sl.eigh(model.K[np.ix_(iv, iv)], model.M[np.ix_(iv, iv)], eigvals_only=True)
+    if n_rigid:
+        assert np.all(np.abs(w2[:n_rigid]) < 1e-8 * w2[n_rigid])
+    return np.sqrt(w2[n_rigid:n_rigid + n_modes])
 
 
 def rates(h, err):
