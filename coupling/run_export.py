@@ -5,7 +5,7 @@ Two files, each one temporal collection whose time values are the run's times [s
 - ``run_housing.xdmf`` (+ ``run_housing.h5``): the housing mesh of the modes file with the
   point vector ``displacement_m`` = sum_i q_i(t) phi_i, the modal superposition over the
   run's modal coordinates ``housing.q<i>`` (other ``housing.*`` DOFs, e.g. residual
-  flexibility, are not modes and are left out);
+  flexibility, are not modes and are left out), stored as float32 like the modes' shapes;
 - ``run_shafts.xdmf`` (+ ``run_shafts.h5``): each shaft as a polyline through its beam
   nodes, with ``displacement_m`` from their translation DOFs (zero in a torsion-only model).
 
@@ -213,9 +213,11 @@ def export_run(result, modes, out_dir, frame_interval_s: float, window_s=None,
             shafts.write_data(t, point_data={"displacement_m": shaft_displacements(q, dofs,
                                                                                   frames)})
             if housing is not None:
-                # One frame at a time: (N, 3) in memory, never (frames, N, 3).
-                housing.write_data(t, point_data={
-                    "displacement_m": np.tensordot(q[rows], shapes, axes=(0, 0))})
+                # One frame at a time: (N, 3) in memory, never (frames, N, 3). Stored as
+                # float32, like the modes file's shapes it is made of: half the size of
+                # float64 and nothing lost that the shapes had.
+                housing.write_data(t, point_data={"displacement_m": np.tensordot(
+                    q[rows], shapes, axes=(0, 0)).astype(np.float32)})
             now = time.perf_counter()
             if now - last > PROGRESS_EVERY_S:
                 last = now

@@ -146,7 +146,8 @@ def test_housing_frames_are_the_modal_superposition_on_the_requested_grid(housed
     the stored states. Frames every 0.15 ms over [0.2, 17.3] ms, so most fall between two
     stored states: the time values are exactly the grid 0.2 ms + k 0.15 ms, and the
     displacement at mesh points 0, 37 and the last equals the superposition to 1e-12
-    (relative to its largest value). The housing does move (by more than 1e-9 m)."""
+    (relative to its largest value) plus the float32 rounding of the stored frames (2^-24
+    of each value). The housing does move (by more than 1e-9 m)."""
     _, modes, result = housed
     files = export_run(result, modes, tmp_path, 1.5e-4, (2e-4, 1.73e-2))
     assert [f.name for f in files] == ["run_housing.xdmf", "run_housing.h5",
@@ -166,7 +167,8 @@ def test_housing_frames_are_the_modal_superposition_on_the_requested_grid(housed
             expected = sum(q[modal[i]] * modes.mode_shapes[i, p] for i in range(modes.n_modes))
             scale = np.abs(expected).max()
             largest = max(largest, scale)
-            np.testing.assert_allclose(u[p], expected, rtol=0, atol=1e-12 * scale)
+            np.testing.assert_allclose(u[p], expected, rtol=2.0 ** -24, atol=1e-12 * scale)
+    assert fields[0].dtype == np.float32
     assert largest > 1e-9
 
 
@@ -273,7 +275,8 @@ def test_bad_exports_give_clean_errors(housed, tmp_path):
 def test_cli_exports_a_run_from_its_folder_and_its_modes_file(housed, tmp_path, capsys):
     """`gears export run DIR --frame-interval-s 5e-4 --window-s 0.005 0.01` reads
     DIR/result.h5 and the modes file it names (relative to DIR here): 11 frames, the
-    housing as the superposition of the modes file's (float32-stored) shapes. A missing
+    housing as the superposition of the modes file's (float32-stored) shapes, in float32
+    (rounded to 2^-24 relative, tolerance 2^-24 + 1e-12 of the largest). A missing
     result, a run without a modes_file, a missing modes file and a window outside the run
     exit with 2 and say which."""
     from housing.modes_file import read_modes
@@ -293,7 +296,10 @@ def test_cli_exports_a_run_from_its_folder_and_its_modes_file(housed, tmp_path, 
     q = q_interp(result, times[-1])
     modal = [result.layout["dof_names"].index(f"housing.q{i}") for i in range(modes.n_modes)]
     expected = np.tensordot(q[modal], stored.mode_shapes, axes=(0, 0))
-    np.testing.assert_allclose(fields[-1], expected, rtol=0,
+    # Frames are float32 (run_export: like the shapes): each value rounded to 2^-24 of
+    # itself, and nothing else lost.
+    assert fields[-1].dtype == np.float32
+    np.testing.assert_allclose(fields[-1], expected, rtol=2.0 ** -24,
                                atol=1e-12 * np.abs(expected).max())
 
     assert main(["export", "run", str(tmp_path / "nothing")]) == 2
