@@ -225,6 +225,26 @@ def _mesh_info(args):
     return replace(info, **given)
 
 
+def _names(text: str) -> list[str]:
+    """--columns: comma-separated names, none empty."""
+    names = [n.strip() for n in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected comma-separated column names, got {text!r}")
+    return names
+
+
+def _channel_numbers(text: str) -> list[int]:
+    """--channels: comma-separated channel numbers from 1."""
+    try:
+        numbers = [int(n) for n in text.split(",")]
+    except ValueError:
+        numbers = []
+    if not numbers or min(numbers) < 1:
+        raise argparse.ArgumentTypeError(f"expected comma-separated channel numbers from 1, "
+                                         f"got {text!r}")
+    return numbers
+
+
 def cmd_measure(args) -> int:
     from .measure import measure
 
@@ -235,7 +255,7 @@ def cmd_measure(args) -> int:
          f"{info.gear_radius_m:g} m; output in {out}/")
     report = measure(args.signals, out, info, args.reference_m, plots=not args.no_plots,
                      accel_scale=args.accel_scale, waveform_phase=not args.passes_only,
-                     say=_say)
+                     columns=args.columns, channels=args.channels, say=_say)
     for member in ("pinion", "gear"):
         r = report[member]
         _say(f"  {member}: {r['tooth_passes']} tooth passes from {r['first_pass_s']:.6g} to "
@@ -662,6 +682,13 @@ def parser() -> argparse.ArgumentParser:
                     help="interpolate the angle through the tooth passes instead of reading "
                          "it from the waveform between them (steadier on a noisy signal when "
                          "nothing moves faster than the tooth-pass rate; misses what does)")
+    me.add_argument("--columns", type=_names,
+                    help="a CSV's header names of time [s], pinion [V], gear [V][, "
+                         "accelerometer], comma-separated (default: time_s,pinion_V,gear_V "
+                         "and accel_m_per_s2 if present); the CSV may use , ; or tab")
+    me.add_argument("--channels", type=_channel_numbers,
+                    help="a WAV's channel numbers, from 1, of pinion, gear[, accelerometer] "
+                         "(default 1,2[,3])")
     me.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     me.set_defaults(func=cmd_measure)
 

@@ -1,7 +1,8 @@
 """`gears measure`: the relative displacement S(t) from two magnetic pickups (the paper's
 contrast experiment), with the speed history and what the signals made doubtful.
 
-Input: a CSV (time_s, pinion_V, gear_V[, accel_m_per_s2]) or WAV file (channels pinion,
+Input: a CSV (time_s, pinion_V, gear_V[, accel_m_per_s2], or the columns named by the
+user, separated by , ; or tab) or WAV file (channels pinion,
 gear[, accelerometer]); the teeth counts and pitch radii from a scene, from options, or
 from the ``pickups.json`` that `gears run` writes next to synthetic pickups. Output, in
 the folder given: measured.h5 (S, both angles and speeds at the sample times, NaN where
@@ -134,7 +135,7 @@ def _consistency(t, S, info: MeshInfo) -> list[str]:
 
 def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = None,
             plots: bool = True, accel_scale: float = 1.0, waveform_phase: bool = True,
-            say: Callable[[str], None] = print) -> dict:
+            columns=None, channels=None, say: Callable[[str], None] = print) -> dict:
     """Turn the pickup signals in ``signals_path`` into S(t), the angles and the speeds;
     write measured.h5, measure.json and the plots into ``out_dir``; return the report.
 
@@ -142,12 +143,14 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
     ``accel_scale``: [m/s^2] per unit of the accelerometer channel (a WAV file carries
     counts or volts, not m/s^2). ``waveform_phase``: read the angle between passes from
     the waveform (resolves motion faster than the tooth-pass rate), else interpolate it
-    through the passes (steadier when nothing fast happens and the signal is noisy)."""
+    through the passes (steadier when nothing fast happens and the signal is noisy).
+    ``columns`` / ``channels``: which CSV columns or WAV channels hold what
+    (pickups.read_signals)."""
     import h5py
 
     signals_path = Path(signals_path)
     info.check(str(signals_path))
-    sig = read_signals(signals_path)
+    sig = read_signals(signals_path, columns, channels)
     t = np.asarray(sig["time_s"], float)
     where = str(signals_path)
     pinion = pickup_angle(t, sig["pinion_V"], info.pinion_teeth, f"{where}: pinion_V", say,

@@ -595,9 +595,26 @@ def write_csv(signals: dict, path) -> None:
     np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
 
 
-def read_signals(path) -> dict:
-    """A pickup file: CSV with a header (time_s, pinion_V, gear_V[, accel_m_per_s2]) or a
-    WAV file (channels pinion, gear[, accelerometer]) at its sample rate."""
+ROLES = ("time_s", "pinion_V", "gear_V", "accel_m_per_s2")   # what measure reads, in order
+
+
+def _delimiter(header: str) -> str | None:
+    """The CSV's delimiter, from its header line: comma, semicolon or tab (a DAQ's export
+    uses any of them); None splits on white space."""
+    for d in (",", ";", "\t"):
+        if d in header:
+            return d
+    return None
+
+
+def read_signals(path, columns=None, channels=None) -> dict:
+    """A pickup file: CSV with a header or a WAV file at its sample rate; returns the
+    channels under the names of ``ROLES`` (time [s], the two pickups [V], the
+    accelerometer when there is one).
+
+    ``columns``: the CSV header's names for time, pinion, gear [, accelerometer], in that
+    order (default: the ROLES names themselves). ``channels``: the WAV channel numbers,
+    from 1, of pinion, gear [, accelerometer] (default 1, 2 [, 3])."""
     from pathlib import Path
 
     path = Path(path)
@@ -614,21 +631,29 @@ def read_signals(path) -> dict:
         if data.shape[1] < 2 or len(data) < 16:
             raise GearsInputError(f"{path}: expected at least 2 channels (pinion, gear) and "
                                   f"16 samples, found {data.shape[1]} and {len(data)}")
-        out = {"time_s": np.arange(len(data)) / float(rate), "pinion_V": data[:, 0],
-               "gear_V": data[:, 1]}
-        if data.shape[1] > 2:
-            out["accel_m_per_s2"] = data[:, 2]
+        numbers = list(channels) if channels else list(range(1, min(data.shape[1], 3) + 1))
+        if len(numbers) not in (2, 3) or not all(1 <= c <= data.shape[1] for c in numbers):
+            raise GearsInputError(f"{path}: channels {numbers}: expected 2 or 3 channel "
+                                  f"numbers (pinion, gear[, accelerometer]) from 1 to "
+                                  f"{data.shape[1]}")
+        out = {"time_s": np.arange(len(data)) / float(rate)}
+        out.update((role, data[:, c - 1]) for role, c in zip(ROLES[1:], numbers))
         return out
+    wanted = list(columns) if columns else list(ROLES[:3])
+    if len(wanted) not in (3, 4):
+        raise GearsInputError(f"{path}: columns {wanted}: expected 3 or 4 names (time, "
+                              "pinion, gear[, accelerometer])")
     try:
         lines = path.read_text().splitlines()
-        names = [n.strip() for n in lines[0].split(",")] if lines else []
+        delimiter = _delimiter(lines[0]) if lines else ","
+        names = [n.strip() for n in lines[0].split(delimiter)] if lines else []
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)      # no rows: said below
-            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+            data = np.loadtxt(path, delimiter=delimiter, skiprows=1, ndmin=2)
     except (ValueError, UnicodeDecodeError) as exc:
         raise GearsInputError(f"{path}: expected CSV with a header line and numbers ({exc})") \
             from None
-    for need in ("time_s", "pinion_V", "gear_V"):
+    for need in wanted:
         if need not in names:
             raise GearsInputError(f"{path}: expected a column {need!r} in the header line "
                                   f"(it has {', '.join(names) or 'none'})")
@@ -636,7 +661,9 @@ def read_signals(path) -> dict:
         raise GearsInputError(f"{path}: expected at least 16 rows of {len(names)} numbers "
                               f"(the header's columns), found {data.shape[0]} rows of "
                               f"{data.shape[1]}")
-    return {n: data[:, i] for i, n in enumerate(names)}
+    if not columns:          # the file names its roles: the accelerometer if it has one
+        wanted += [ROLES[3]] if ROLES[3] in names else []
+    return {role: data[:, names.index(name)] for role, name in zip(ROLES, wanted)}
 
 
 def _pair(scene, gear: str):

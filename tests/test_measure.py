@@ -192,6 +192,47 @@ def test_measure_with_options_and_wav(tmp_path):
     assert np.abs(err - err.mean()).max() < 1e-6
 
 
+def test_a_daq_file_with_its_own_column_names_and_channel_order(tmp_path, capsys):
+    """What a data logger writes: a semicolon CSV with its own names, the channels in
+    another order (--columns time,pinion,gear,accel names them), and a WAV with the
+    channels reversed (--channels 3,2,1). Both give the 50 um, 200 Hz wobble of the
+    closed form within 1 um, as the default layout does (test above), and the
+    accelerometer channel exactly. A name or channel that is not there: exit 2, naming
+    the file and what it has."""
+    from scipy.io import wavfile
+    import h5py
+
+    fs, w = 100_000, 600.0
+    t = np.arange(0, 0.05, 1 / fs)
+    wobble = 50e-6 * np.sin(2 * np.pi * 200 * t)
+    pinion, gear = np.sin(14 * (w * t + wobble / 0.007)), np.sin(35 * (w * t * 14 / 35))
+    accel = 0.5 * np.sin(2 * np.pi * 3000 * t)
+    np.savetxt(tmp_path / "daq.csv", np.c_[t, accel, gear, pinion], delimiter=";",
+               header="Zeit;Kanal 1;Kanal 2;Kanal 3", comments="", fmt="%.10g")
+    wavfile.write(tmp_path / "daq.wav", fs, np.c_[accel, gear, pinion].astype(np.float32))
+    mesh = ["--pinion-teeth", "14", "--gear-teeth", "35", "--pinion-radius-m", "0.007",
+            "--gear-radius-m", "0.0175", "--no-plots"]
+    for name, how in (("daq.csv", ["--columns", "Zeit,Kanal 3,Kanal 2,Kanal 1"]),
+                      ("daq.wav", ["--channels", "3,2,1"])):
+        out = tmp_path / name.replace(".", "_")
+        assert main(["measure", str(tmp_path / name), "-o", str(out), *mesh, *how]) == 0, name
+        with h5py.File(out / "measured.h5") as f:
+            S, got_accel = f["S_m"][()], f["accel_m_per_s2"][()]
+        assert np.abs(got_accel - accel).max() < 1e-6, name
+        ok = np.isfinite(S)
+        err = S[ok] - (wobble[ok] - wobble[ok].mean())
+        assert np.abs(err - err.mean()).max() < 1e-6, name
+    capsys.readouterr()
+    assert main(["measure", str(tmp_path / "daq.csv"), "-o", str(tmp_path / "x"), *mesh,
+                 "--columns", "Zeit,Kanal 3,Kanal 4"]) == 2
+    err = capsys.readouterr().err
+    assert "daq.csv" in err and "'Kanal 4'" in err and "Zeit, Kanal 1" in err
+    assert main(["measure", str(tmp_path / "daq.wav"), "-o", str(tmp_path / "x"), *mesh,
+                 "--channels", "1,4"]) == 2
+    err = capsys.readouterr().err
+    assert "daq.wav" in err and "from 1 to 3" in err
+
+
 def test_radii_that_make_two_modules_are_a_warning(tmp_path, capsys):
     """Pitch radii and teeth counts of two different modules make S drift by a tooth
     pitch's share per pass: reported (exit 1, a warning naming both modules), not a
