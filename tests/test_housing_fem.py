@@ -225,8 +225,14 @@ def test_sensor_rows_on_and_off_the_mesh(tmp_path):
 
 def test_assembled_matrices_give_the_same_modes_with_scipy(tmp_path):
     """assemble_matrices (for the eigensolver benchmark): scipy's eigsh in shift-invert
-    mode on the returned CSR K, M (clamped DOFs removed) finds SLEPc's frequencies to
-    1e-8 relative."""
+    mode on the returned CSR K, M (clamped DOFs removed) finds SLEPc's frequencies.
+
+    Tolerance, per mode: the a-posteriori bound of the symmetric-definite pencil, some
+    eigenvalue lies within ||K x - lam M x||_(M^-1) / ||x||_M of scipy's lam, plus SLEPc's
+    own convergence tolerance (1e-10). The residual is at the round-off floor of K x on
+    this 6,345-DOF mesh (about 2e-6 of lam for mode 1, 2e-8 for mode 5: the low modes of
+    a fine mesh are where cancellation costs digits), so a fixed 1e-8 was decided by the
+    CPU's BLAS kernels (observed 1.5e-8 on mode 1 with OpenBLAS's Sandybridge kernels)."""
     import scipy.sparse.linalg as sla
 
     from housing.pipeline import assemble_matrices
@@ -235,11 +241,19 @@ def test_assembled_matrices_give_the_same_modes_with_scipy(tmp_path):
     K, M, info = assemble_matrices(req)
     assert K.shape == M.shape == (info["n_dofs"],) * 2
     assert abs(K - K.T).max() <= 1e-12 * abs(K).max()
-    lam = sla.eigsh(K, k=5, M=M, sigma=-(2 * np.pi * 10) ** 2, which="LM",
-                    return_eigenvectors=False)
-    f_scipy = np.sort(np.sqrt(lam)) / (2 * np.pi)
+    lam, X = sla.eigsh(K, k=5, M=M, sigma=-(2 * np.pi * 10) ** 2, which="LM")
+    order = np.argsort(lam)
+    lam, X = lam[order], X[:, order]
+    M_lu = sla.splu(M.tocsc())
+    bound = []
+    for lam_i, x in zip(lam, X.T):
+        r = K @ x - lam_i * (M @ x)
+        bound.append(np.sqrt(r @ M_lu.solve(r) / (x @ (M @ x))) / lam_i)
+    bound = np.array(bound) + 1e-10
+    assert bound.max() < 1e-5                  # scipy's pairs did converge
     data, _ = compute(req)
-    np.testing.assert_allclose(f_scipy, data.frequencies_hz, rtol=1e-8)
+    lam_slepc = (2 * np.pi * np.asarray(data.frequencies_hz[:5])) ** 2
+    assert np.all(np.abs(lam / lam_slepc - 1) <= bound), (lam / lam_slepc - 1, bound)
 
 
 # ----------------------------------------------------------------------------- grinder

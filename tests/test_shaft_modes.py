@@ -132,6 +132,20 @@ def end_constraints(model, bc):
             + [(f"b{n_last}", d) for d in CONSTRAINED[bc[1]]])
 
 
+PLANES = (("v", "theta_z"), ("w", "theta_y"))
+
+
+def assert_mirrored_planes(model, shaft, constrained=()):
+    """The (w, theta_y) plane's M and K are the (v, theta_z) plane's under the sign change
+    theta_y = -theta_z, bit for bit (so both planes have the same frequencies by
+    construction, with no round-off in the comparison). Returns the (v, theta_z) indices."""
+    iv, iw = (subset(model, shaft, plane, constrained) for plane in PLANES)
+    sign = np.array([-1.0 if model.layout.names[i].endswith("theta_z") else 1.0 for i in iv])
+    for X in (model.M, model.K):
+        assert np.array_equal(X[np.ix_(iw, iw)], sign[:, None] * X[np.ix_(iv, iv)] * sign)
+    return iv
+
+
 def bending_frequencies(shaft, bc, n_modes=4):
     """The lowest ``n_modes`` elastic bending frequencies [rad/s] of one shaft with end
     conditions bc, in the (v, theta_z) plane.
@@ -146,13 +160,9 @@ def bending_frequencies(shaft, bc, n_modes=4):
     model = assemble([shaft], [])
     cons = end_constraints(model, bc)
     n_rigid = RIGID_MODES[bc] // 2
-    planes = (("v", "theta_z"), ("w", "theta_y"))
-    for plane in planes:
+    for plane in PLANES:
         assert_decoupled(model, subset(model, "s", plane))
-    iv, iw = (subset(model, "s", plane, cons) for plane in planes)
-    sign = np.array([-1.0 if model.layout.names[i].endswith("theta_z") else 1.0 for i in iv])
-    for X in (model.M, model.K):
-        assert np.array_equal(X[np.ix_(iw, iw)], sign[:, None] * X[np.ix_(iv, iv)] * sign)
+    iv = assert_mirrored_planes(model, "s", cons)
     w2 = sl.eigh(model.K[np.ix_(iv, iv)], model.M[np.ix_(iv, iv)], eigvals_only=True)
     if n_rigid:
         assert np.all(np.abs(w2[:n_rigid]) < 1e-8 * w2[n_rigid])
@@ -464,7 +474,10 @@ def rigid_rotor_check(model, Omega, m, Ip, Id, a, k, s_mid, rtol):
         assert forward_fraction(model, X[:, j_f]) > 0.99
         assert forward_fraction(model, X[:, j_b]) < -0.99
     else:
-        np.testing.assert_allclose(w[j_f], w[j_b], rtol=1e-9)
+        # Not spinning, the conical pair is one frequency twice: the two planes are mirror
+        # images. Checked on the matrices, exactly (the two computed frequencies differ by
+        # round-off: 2e-9 with OpenBLAS's Sandybridge kernels on the E = 1e14 Pa shaft).
+        assert_mirrored_planes(model, "s")
     return errs, w[j_f], w[j_b]
 
 
@@ -479,8 +492,9 @@ def test_gyroscopic_whirl_rigid_rotor_with_disk(Omega):
     w_f = (Ip Omega + sqrt((Ip Omega)^2 + 8 k a^2 Id)) / (2 Id), w_b = (-Ip Omega + sqrt(.))
     / (2 Id); cylindrical w = sqrt(2 k / m) independent of Omega.
     Tolerance: 0.5 % relative (the shaft's own mass and flexibility, ~1e-4, are the only
-    departures from the rigid rotor); at Omega = 0 forward = backward to 1e-9; at Omega > 0
-    the higher conical mode whirls forward and the lower backward (orbit sense > 0.99)."""
+    departures from the rigid rotor); at Omega = 0 the two planes' matrices mirror each
+    other exactly; at Omega > 0 the higher conical mode whirls forward and the lower
+    backward (orbit sense > 0.99)."""
     m, Ip, Id, a, k = 10.0, 0.2, 0.1, 0.2, 1e6
     shaft = Shaft("s", 2 * a, 0.05, 1e14, 1e14 / 2.6, 1.0, beam_elements=4,
                   torsion_elements=0, gyroscopic=True, direction=(1.0, 0.0, 0.0))
