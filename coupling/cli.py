@@ -119,8 +119,9 @@ def describe_scene(scene) -> str:
                     "FEniCSx only when missing or stale)")
     pk = scene.output.pickups
     if pk is not None:
-        lines.append(f"pickups: facing {pk.gear}'s pinion and gear, {pk.sample_rate_Hz:g} Hz, "
-                     f"noise {pk.noise_V:g} V on {pk.amplitude_V:g} V, into {pk.file}")
+        lines.append(f"pickups: {pk.kind}, facing {pk.gear}'s pinion and gear, "
+                     f"{pk.sample_rate_Hz:g} Hz, noise {pk.noise_V:g} V on {pk.amplitude_V:g} V, "
+                     f"into {pk.file}")
     if lay.torsion_only:
         left.append("torsion only: no axial, lateral or bending DOFs; bearings carry no torque "
                     "and are left out; Delta B = 0")

@@ -21,8 +21,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from .errors import GearsInputError
-from .pickups import (DISTORTION_LIMIT, PickupAngle, pickup_angle, read_signals,
-                      relative_displacement)
+from .pickups import (DISTORTION_LIMIT, PickupAngle, describe_intervals, pickup_angle,
+                      read_signals, relative_displacement)
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,7 @@ def _channel_report(p: PickupAngle, teeth: int) -> dict:
             "first_pass_s": float(p.pass_times[0]), "last_pass_s": float(p.pass_times[-1]),
             "dropped_pulses_repaired_s": p.dropped, "doubled_pulses_removed_s": p.doubled,
             "doubtful_tooth_periods_s": [list(x) for x in p.unknown],
+            "faint_tooth_periods_s": [list(x) for x in p.faint],
             "amplitude_V": p.amplitude, "noise_to_amplitude": p.noise_ratio,
             "offset_V": p.offset, "waveform_departure_from_sine": p.waveform_distortion,
             "angle_between_passes": "from the waveform's phase" if p.angle_samples is not None
@@ -166,6 +167,10 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
                             f"{100 * p.waveform_distortion:.2g} % RMS: the angle between "
                             "tooth passes is interpolated through them (it resolves only "
                             "motion slower than the tooth-pass rate)")
+        if p.faint:
+            warnings.append(f"{name}: the amplitude is under half its median over "
+                            f"{describe_intervals(p.faint)} (a variable-reluctance pickup at low speed?): "
+                            "S is left unknown there; the teeth are still counted")
         if p.unknown:
             warnings.append(f"{name}: {len(p.unknown)} tooth periods with a weak or one-sided "
                             f"waveform from t = {p.unknown[0][0]:.6g} s (a standstill, a "
@@ -214,7 +219,7 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
         # lists of pairs).
         f.attrs["warnings"] = json.dumps(warnings)
         f.attrs["unknown_intervals_s"] = json.dumps(
-            sorted([list(x) for x in pinion.unknown + gear.unknown]))
+            sorted([list(x) for p in (pinion, gear) for x in p.unknown + p.faint]))
     if plots:
         files += _plots(t, S, pinion, gear, info, out_dir)
     report["files"] = [p.name for p in files]

@@ -33,12 +33,21 @@ MIN_SAMPLES_PER_TOOTH = 8          # below this, crossing times are not trustwor
 
 
 def synthesize(t, angle, teeth: int, amplitude: float = 1.0, noise: float = 0.0,
-               seed: int = 0) -> np.ndarray:
+               seed: int = 0, kind: str = "active") -> np.ndarray:
     """Pickup voltage [V] at times ``t`` [s] for a member at ``angle`` [rad] (its rotation
     in the meshing sense, pitch error included as an angle); ``noise`` is the standard
-    deviation of white Gaussian noise [V]."""
+    deviation of white Gaussian noise [V]. ``kind`` 'variable-reluctance': the voltage is
+    the rate of change of the flux, so its amplitude follows the speed, ``amplitude`` at
+    the largest speed (the quarter period it lags by is the same for every tooth: a
+    constant angle, which S's mean removal takes away; it is left out)."""
     rng = np.random.default_rng(seed)
-    u = amplitude * np.sin(teeth * np.asarray(angle, float))
+    angle = np.asarray(angle, float)
+    u = amplitude * np.sin(teeth * angle)
+    if kind == "variable-reluctance":
+        speed = np.gradient(angle, np.asarray(t, float))
+        u *= speed / max(np.abs(speed).max(), 1e-300)
+    elif kind != "active":
+        raise ValueError(f"pickup kind: expected 'active' or 'variable-reluctance', got {kind!r}")
     return u + noise * rng.standard_normal(len(u)) if noise > 0 else u
 
 
@@ -55,6 +64,7 @@ class PickupAngle:
     dropped: list = field(default_factory=list)     # times [s] of repaired missing passes
     doubled: list = field(default_factory=list)     # times [s] of removed extra passes
     unknown: list = field(default_factory=list)     # (start, end) [s]: angle not trusted
+    faint: list = field(default_factory=list)       # (start, end) [s]: amplitude too low
     sample_times: np.ndarray | None = None
     angle_samples: np.ndarray | None = None
     noise_ratio: float = 0.0           # noise std / waveform amplitude, estimated
@@ -72,6 +82,8 @@ class PickupAngle:
 
         out = CubicSpline(self.pass_times, self.pass_angles)(t)
         out[(t < self.pass_times[0]) | (t > self.pass_times[-1])] = np.nan
+        for a, b in self.unknown + self.faint:
+            out[(t >= a) & (t <= b)] = np.nan
         return out
 
     def speed(self) -> tuple[np.ndarray, np.ndarray]:
@@ -96,6 +108,42 @@ def _schmitt(u, hysteresis, rising=True):
             idx.append(i)
             prev = i - 1
     return np.array(idx, int)
+
+
+def _noise_floor(u) -> float:
+    """A robust estimate of the white noise's standard deviation [V]: the median absolute
+    second difference (sigma sqrt(6) for white noise, times 0.6745 for a median), over the
+    blocks of 1,000 samples where the signal itself changes least (a slow stretch of a
+    start-up, a standstill). Over-estimated when the waveform is fast everywhere, which
+    only makes the threshold that uses it a safer one."""
+    d2 = np.abs(np.diff(u, 2))
+    n = len(d2) // 1000
+    if n == 0:
+        return float(np.median(d2) / (0.6745 * np.sqrt(6.0)))
+    blocks = np.median(d2[:n * 1000].reshape(n, 1000), axis=1)
+    return float(np.percentile(blocks, 10) / (0.6745 * np.sqrt(6.0)))
+
+
+def _local_hysteresis(u, floor: float) -> np.ndarray:
+    """The Schmitt trigger's hysteresis at every sample [V]: 0.3 of the peak of the
+    half-cycle the sample lies in (a variable-reluctance pickup's amplitude follows the
+    speed, so one level for the whole record would miss a start-up's first teeth), and
+    never below ``floor``. Half-cycles whose peak stays under ``floor`` are noise about a
+    crossing (or a standstill): they take the smaller peak of the real half-cycles on
+    either side."""
+    cuts = np.flatnonzero(np.signbit(u[1:]) != np.signbit(u[:-1])) + 1
+    starts = np.r_[0, cuts]
+    peaks = np.maximum.reduceat(np.abs(u), starts)
+    real = peaks > floor
+    if not real.any():
+        return np.full(len(u), floor)
+    k = np.arange(len(peaks))
+    before = np.maximum.accumulate(np.where(real, k, -1))
+    after = np.minimum.accumulate(np.where(real, k, len(k))[::-1])[::-1]
+    left = np.where(before >= 0, peaks[np.maximum(before, 0)], np.inf)
+    right = np.where(after < len(k), peaks[np.minimum(after, len(k) - 1)], np.inf)
+    level = np.maximum(0.3 * np.minimum(left, right), floor)
+    return np.repeat(level, np.diff(np.r_[starts, len(u)]))
 
 
 def _root(t, u, i):
@@ -153,6 +201,10 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
         raise GearsInputError(f"{name}: the signal is not a number at t = "
                               f"{t[np.argmax(bad)]:.6g} s ({int(bad.sum())} samples)")
     amplitude = np.percentile(np.abs(u - np.median(u)), 95)
+    # The trigger's floor: clear of the noise (6 sigma: no crossing of its own in a
+    # record's length) and of a small signal's bias, never above the fixed 0.3 of the
+    # amplitude that a constant-amplitude signal gets.
+    floor = min(max(6.0 * _noise_floor(u), 0.02 * amplitude), 0.3 * amplitude)
     offset = np.median(u)
     for _ in range(3):
         # A WAV file's unsigned samples sit at mid-range, a pickup's conditioning may add
@@ -162,7 +214,7 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
         # of the periods between upward and between downward crossings: a
         # time mean is not a phase mean when the speed changes, but the error of the one
         # is minus that of the other to first order in the acceleration.
-        hyst = 0.3 * amplitude
+        hyst = _local_hysteresis(u - offset, floor)
         up = _schmitt(u - offset, hyst)
         if len(up) < 4 or amplitude == 0.0:
             raise GearsInputError(f"{name}: fewer than 4 tooth passes found (is the member "
@@ -179,7 +231,10 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
         if abs(mean - offset) < 1e-3 * amplitude:
             break
         offset = mean
-    u = u - offset if abs(offset) > 1e-3 * amplitude else u
+    if abs(offset) > 1e-3 * amplitude:
+        u = u - offset
+        hyst = _local_hysteresis(u, floor)
+        up = _schmitt(u, hyst)
     rough = _root(t, u, up)
     fs = 1.0 / np.median(np.diff(t))
     samples_per_tooth = fs * np.median(np.diff(rough))
@@ -197,6 +252,7 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
     angles = 2 * np.pi / teeth * np.arange(len(times))
     out = PickupAngle(times, angles, dropped, doubled, offset=float(offset))
     out.unknown = _weak_teeth(t, u, times, dropped)
+    out.faint = _faint_teeth(t, u, times, dropped)
     if refine:
         _phase_refinement(t, u, teeth, out, down)
     if say:
@@ -208,6 +264,10 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
                 f"{100 * out.waveform_distortion:.2g} % RMS: the angle between tooth passes "
                 "is interpolated through them, not read from the waveform (it resolves "
                 "only motion slower than the tooth-pass rate)")
+        if out.faint:
+            say(f"{name}: the amplitude is under half its median over "
+                f"{describe_intervals(out.faint)} (a variable-reluctance pickup at low speed?): the tooth "
+                "passes are counted there, the angle between them is left unknown")
         if out.unknown:
             a, b = out.unknown[0]
             say(f"{name}: {len(out.unknown)} tooth periods with a weak or one-sided waveform "
@@ -261,23 +321,59 @@ def _repair(times, down, name):
     return np.array(out), dropped, doubled
 
 
-def _weak_teeth(t, u, times, repaired=()):
-    """Tooth periods whose crest or trough stays under 0.6 of the neighbours' amplitude:
-    there the member stood still or turned back (or a tooth is bad), so the waveform's
-    phase is not the angle. Periods next to a repaired pass are not counted (the repair
-    is reported as such). Returns (start, end) intervals [s]."""
+def _tooth_sizes(t, u, times) -> np.ndarray:
+    """The smaller of the crest and the depth of the trough in each tooth period [V]."""
     n = len(times) - 1
     k = np.searchsorted(times, t, side="right") - 1
     inside = (k >= 0) & (k < n)
     crest, trough = np.full(n, -np.inf), np.full(n, np.inf)
     np.maximum.at(crest, k[inside], u[inside])
     np.minimum.at(trough, k[inside], u[inside])
-    size = np.minimum(crest, -trough)
-    ref = np.array([np.median(size[max(0, i - 5):i + 6]) for i in range(n)])
+    return np.minimum(crest, -trough)
+
+
+def describe_intervals(intervals) -> str:
+    total = sum(b - a for a, b in intervals)
+    return (f"{len(intervals)} tooth periods ({total:.3g} s in all) from "
+            f"t = {intervals[0][0]:.6g} s")
+
+
+def _faint_teeth(t, u, times, repaired=(), fraction: float = 0.5):
+    """Tooth periods whose amplitude is under ``fraction`` of the record's median: a
+    variable-reluctance pickup's amplitude follows the speed, and there the noise and the
+    amplitude's change within a tooth (read as phase) make the angle between the passes
+    doubtful, while the passes themselves still count the teeth. Periods next to a
+    repaired pass are not counted (the repair is reported as such). (start, end) [s]."""
+    size = _tooth_sizes(t, u, times)
+    low = size < fraction * np.median(size)
+    skip = _next_to(times, repaired)
+    return [(float(times[i]), float(times[i + 1])) for i in np.flatnonzero(low)
+            if i not in skip]
+
+
+def _next_to(times, repaired) -> set:
+    """The tooth periods either side of each repaired pass at the times ``repaired``."""
     skip = set()
     for a in repaired:
         j = int(np.searchsorted(times, a))
         skip |= {j - 1, j}
+    return skip
+
+
+def _weak_teeth(t, u, times, repaired=()):
+    """Tooth periods whose crest or trough stays under 0.6 of the neighbours' amplitude
+    (the smaller of the medians before and after):
+    there the member stood still or turned back (or a tooth is bad), so the waveform's
+    phase is not the angle. Periods next to a repaired pass are not counted (the repair
+    is reported as such). Returns (start, end) intervals [s]."""
+    n = len(times) - 1
+    size = _tooth_sizes(t, u, times)
+    # A dip against both sides, not a trend: a variable-reluctance pickup's amplitude
+    # grows with a start-up's speed, so a tooth is compared with the smaller of the
+    # medians of the 5 periods before it and the 5 after (one side at the ends).
+    ref = np.array([min((np.median(side) for side in (size[max(0, i - 5):i], size[i + 1:i + 6])
+                         if len(side)), default=size[i]) for i in range(n)])
+    skip = _next_to(times, repaired)
     return [(float(times[i]), float(times[i + 1])) for i in np.flatnonzero(size < 0.6 * ref)
             if i not in skip]
 
@@ -479,7 +575,10 @@ def _phase_refinement(t, u, teeth, p: PickupAngle, down) -> None:
     p.noise_ratio = float(np.median(per_tooth[clean]) / p.amplitude) if clean.any() else 0.0
     # Wider when noisier: on the grinder's start-up the window that keeps S closest grows
     # from 0.03 tooth periods without noise to about 0.15 at 3 % noise.
-    fraction = float(np.clip(0.03 + 4.0 * p.noise_ratio, 0.03, 0.2))
+    # Per tooth: the noise is the electronics' (one level), the amplitude a variable-
+    # reluctance pickup's own (it follows the speed), so slow teeth are the noisy ones.
+    sigma = float(np.median(per_tooth[clean])) if clean.any() else 0.0
+    fraction = np.clip(0.03 + 4.0 * sigma / A, 0.03, 0.2)
     phase = np.maximum.accumulate(smooth(phase_s, fraction))
     # Twice: where the speed changes within a tooth (the first teeth of a start-up) the
     # curve through the crossings is far off, and a box mean of the departures from it is
@@ -497,7 +596,7 @@ def _phase_refinement(t, u, teeth, p: PickupAngle, down) -> None:
                 smooth(PchipInterpolator(tm[keep], marks[keep])(tt), fraction))
     angle = np.full(len(t), np.nan)
     angle[first:last] = phase / teeth
-    for a, b in p.unknown:
+    for a, b in p.unknown + p.faint:
         angle[(t >= a) & (t <= b)] = np.nan
     p.sample_times, p.angle_samples = t, angle
 
@@ -552,7 +651,8 @@ def pickup_angles(result, pair) -> tuple[np.ndarray, np.ndarray]:
 
 
 def pickup_signals(result, pair, sample_rate_hz: float, amplitude_v: float = 1.0,
-                   noise_v: float = 0.0, seed: int = 0, accel_signal: str | None = None) -> dict:
+                   noise_v: float = 0.0, seed: int = 0, accel_signal: str | None = None,
+                   kind: str = "active") -> dict:
     """The two pickups' voltages [V] at ``sample_rate_hz`` over the run (and the named
     recorded acceleration as the accelerometer channel [m/s^2]): the members' angles are
     interpolated from the recording by cubic splines (they are smooth: their second
@@ -564,9 +664,9 @@ def pickup_signals(result, pair, sample_rate_hz: float, amplitude_v: float = 1.0
     phi_p, phi_g = pickup_angles(result, pair)
     out = {"time_s": ts,
            "pinion_V": synthesize(ts, CubicSpline(t, phi_p)(ts), pair.pinion_teeth,
-                                  amplitude_v, noise_v, seed),
+                                  amplitude_v, noise_v, seed, kind),
            "gear_V": synthesize(ts, CubicSpline(t, phi_g)(ts), pair.gear_teeth,
-                                amplitude_v, noise_v, seed + 1)}
+                                amplitude_v, noise_v, seed + 1, kind)}
     if accel_signal:
         out["accel_m_per_s2"] = np.interp(ts, t, result.signals[accel_signal])
     return out
@@ -702,17 +802,19 @@ def write_run_pickups(scene, result, out_dir, say=None) -> list:
                 say(f"pickup signals: no accelerometer channel ({accel} was not recorded)")
             accel = None
     signals = pickup_signals(result, pair, spec.sample_rate_Hz, spec.amplitude_V,
-                             spec.noise_V, spec.seed, accel)
+                             spec.noise_V, spec.seed, accel, spec.kind)
     path = Path(out_dir) / spec.file
     write_signals(signals, path)
     info = {"scene": scene.name, "gear": spec.gear, "file": spec.file,
             "pinion_teeth": pair.pinion_teeth, "gear_teeth": pair.gear_teeth,
             "pinion_radius_m": pair.r_p, "gear_radius_m": pair.r_g, "backlash_m": pair.B0,
             "sample_rate_Hz": spec.sample_rate_Hz, "amplitude_V": spec.amplitude_V,
-            "noise_V": spec.noise_V, "seed": spec.seed,
+            "noise_V": spec.noise_V, "seed": spec.seed, "kind": spec.kind,
             "accelerometer": accel or "",
-            "waveform": "u = A sin(N phi) + noise, phi = rotation + tooth pitch error / r "
-                        "(errors sampled at the teeth, interpolated between them)"}
+            "waveform": ("u = A sin(N phi) + noise" if spec.kind == "active" else
+                         "u = A (phi' / max |phi'|) sin(N phi) + noise") +
+                        ", phi = rotation + tooth pitch error / r (errors sampled at the "
+                        "teeth, interpolated between them)"}
     info_path = Path(out_dir) / "pickups.json"
     info_path.write_text(json.dumps(info, indent=2) + "\n")
     if say:

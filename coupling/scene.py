@@ -391,8 +391,12 @@ class PickupSpec:
     gear: str = key("name of the gear mesh whose pinion and gear the pickups face")
     sample_rate_Hz: float = key("sample rate of the pickup signals", unit="Hz",
                                 default=200e3, gt=0.0, plausible=(1e3, 1e7))
-    amplitude_V: float = key("amplitude of the tooth-pass waveform", unit="V", default=1.0,
-                             gt=0.0)
+    amplitude_V: float = key("amplitude of the tooth-pass waveform (for a variable-"
+                             "reluctance pickup: at the member's largest speed in the run)",
+                             unit="V", default=1.0, gt=0.0)
+    kind: str = key("'active' (Hall or magnetoresistive: the amplitude is constant) or "
+                    "'variable-reluctance' (passive: the amplitude follows the speed)",
+                    default="active", choices=("active", "variable-reluctance"))
     noise_V: float = key("standard deviation of the white noise added to each pickup",
                          unit="V", default=0.0, ge=0.0)
     seed: int = key("seed of the noise", default=0, ge=0)

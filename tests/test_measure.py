@@ -87,6 +87,28 @@ def test_round_trip_matches_the_simulated_S_within_2_percent_of_B0(sinusoid_run,
     assert 0.005 < first < 0.02
 
 
+def test_variable_reluctance_pickups_in_steady_running(sinusoid_run):
+    """Passive pickups, whose amplitude follows the speed (kind "variable-reluctance"),
+    at 1 % noise: in running (0.1 to 0.29 s) S through the tooth passes (--passes-only)
+    matches the element's S within 2 % of B0 RMS (measured 1.7 %): a zero crossing does
+    not move with the amplitude. (The waveform's phase reads the amplitude's ripple within
+    a tooth as phase: 2.3 % there, so --passes-only is the mode for such pickups.) In the
+    start-up, where the amplitude is under half its median, S is left unknown and the
+    stretch reported as faint."""
+    result, pair, _ = sinusoid_run
+    sig = pickup_signals(result, pair, 200e3, noise_v=REALISTIC_NOISE_V, seed=7,
+                         kind="variable-reluctance")
+    t = sig["time_s"]
+    p = pickup_angle(t, sig["pinion_V"], pair.pinion_teeth, "pinion", refine=False)
+    g = pickup_angle(t, sig["gear_V"], pair.gear_teeth, "gear", refine=False)
+    S = relative_displacement(t, p, g, pair.r_p, pair.r_g)
+    S_sim = np.interp(t, result.t, result.signals["bevel_S_m"])
+    assert rms_over_B0(t, S, S_sim, WINDOWS["running"]) < 0.02
+    assert p.faint and g.faint
+    for a, b in p.faint + g.faint:
+        assert np.all(np.isnan(S[(t > a) & (t < b)]))
+
+
 def test_the_paper_sawtooth_jump_is_below_what_a_pickup_resolves(sawtooth_run):
     """With the paper's sawtooth pitch error E = e theta / 2 pi, the element's error jumps
     from e back to 0 where a revolution ends, in the middle of a tooth pair's contact; a
@@ -303,6 +325,7 @@ def test_gears_compare_from_the_command_line(sinusoid_run, tmp_path, capsys):
     ('gear = "bevel"\nfile = "out/pickups.txt"', "output.pickups.file"),
     ('gear = "bevel"\nnoise_V = -0.1', "output.pickups.noise_V"),
     ('gear = "bevel"\naccelerometer = "fan"', "output.pickups.accelerometer"),
+    ('gear = "bevel"\nkind = "hall"', "output.pickups.kind"),
 ])
 def test_pickup_keys_are_checked(table, key):
     """[output.pickups] with a mesh, a file, a noise or a sensor that is not there: a

@@ -165,6 +165,42 @@ def test_a_reversal_is_reported_never_a_silently_wrong_S(tmp_path):
     assert any(0.035 < x < 0.05 for x in times), (report["warnings"], doubtful)
 
 
+def test_a_variable_reluctance_start_up_is_counted_from_its_first_teeth():
+    """A passive (variable-reluctance) pickup's amplitude follows the speed: a start-up
+    from rest at 4,000 rad/s^2 (closed form theta = alpha t^2 / 2, 14 teeth), the
+    amplitude 1 V at 1,200 rad/s, 1 % noise. The trigger's level follows each
+    half-cycle's peak, so the first pass is the constant-amplitude pickup's (within one
+    tooth, about 15 ms, where the amplitude is 5 % of full), not the 72 ms (24 % of full
+    speed) that one level for the whole record gives. Where the amplitude is under half
+    its median the angle between the passes is left unknown and reported (faint), the
+    teeth still counted: after 0.15 s (the faint stretch ends at about 0.1 s, a third of
+    full speed) both pickups' angles are the closed form's less the same whole number of
+    teeth (to 1e-3 rad; a tooth is 0.45 rad; measured 2e-5 apart), RMS error < 1e-3 rad
+    (measured 3.7e-4)."""
+    t = np.arange(0.0, 0.3, 1.0 / FS)
+    alpha = 4000.0
+    angle = 0.5 * alpha * t * t
+    first, offset = {}, {}
+    late = (t > 0.15) & (t < 0.29)           # past the faint stretch, inside the passes
+    for kind in ("active", "variable-reluctance"):
+        u = synthesize(t, angle, TEETH, noise=0.01, seed=1, kind=kind)
+        p = pickup_angle(t, u, TEETH, kind)
+        assert not (p.dropped or p.doubled or p.unknown), kind
+        first[kind] = p.pass_times[0]
+        lag = angle[late] - p.angle(t)[late]
+        offset[kind] = np.median(lag)
+        assert np.sqrt(np.mean((lag - offset[kind]) ** 2)) < 1e-3, kind
+        if kind == "variable-reluctance":
+            assert p.faint and p.faint[0][0] == p.pass_times[0] and p.faint[-1][1] < 0.15
+            assert np.all(np.isnan(p.angle(t)[(t > p.faint[0][0]) & (t < p.faint[-1][1])]))
+        else:
+            assert not p.faint
+    one_tooth_s = 2 * np.pi / TEETH / (alpha * first["active"])      # at that speed
+    assert abs(first["variable-reluctance"] - first["active"]) < one_tooth_s
+    assert first["variable-reluctance"] < 0.02
+    assert abs(offset["variable-reluctance"] - offset["active"]) < 1e-3
+
+
 def test_a_signal_that_is_not_a_number_is_an_error():
     t, angle, u = constant_speed()
     u = u.copy()
