@@ -11,7 +11,9 @@ from the waveform's own phase at every sample (:func:`_phase_refinement`), which
 motion faster than the tooth-pass rate. Irregular tooth intervals (a dropped pulse: about
 twice the local interval, not one stretched period; a doubled pulse: a short one) are
 repaired when unambiguous and reported; weak or one-sided tooth periods (a standstill, a
-reversal) are left unknown and reported; a sample rate that gives fewer than
+reversal) are left unknown and reported, and so is the angle between the passes of
+faint teeth (a variable-reluctance pickup at low speed: its amplitude follows the speed,
+and the trigger's level follows the amplitude); a sample rate that gives fewer than
 ``MIN_SAMPLES_PER_TOOTH`` samples per tooth period is an error.
 
 The simulated side (:func:`pickup_signals`, :func:`write_run_pickups`) makes the signals
@@ -186,7 +188,8 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
                  refine: bool = True) -> PickupAngle:
     """The member's angle from its pickup signal ``u`` [V] sampled at ``t`` [s].
 
-    Tooth passes are the upward zero crossings (hysteresis 0.3 of the amplitude); between
+    Tooth passes are the upward zero crossings (hysteresis 0.3 of each half-cycle's peak,
+    above a noise floor: :func:`_local_hysteresis`); between
     them, unless ``refine`` is False, the waveform's phase refines the angle at every
     sample (:func:`_phase_refinement`). Repairs and doubtful stretches are reported through
     ``say`` and kept in the result; what cannot be told apart is an error."""
