@@ -269,8 +269,9 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
                 "only motion slower than the tooth-pass rate)")
         if out.faint:
             say(f"{name}: the amplitude is under half its median over "
-                f"{describe_intervals(out.faint)} (a variable-reluctance pickup at low speed?): the tooth "
-                "passes are counted there, the angle between them is left unknown")
+                f"{describe_intervals(out.faint)} (a variable-reluctance pickup at low "
+                "speed?): the tooth passes are counted there, the angle between them is "
+                "left unknown")
         if out.unknown:
             a, b = out.unknown[0]
             say(f"{name}: {len(out.unknown)} tooth periods with a weak or one-sided waveform "
@@ -336,6 +337,7 @@ def _tooth_sizes(t, u, times) -> np.ndarray:
 
 
 def describe_intervals(intervals) -> str:
+    """'n tooth periods (T s in all) from t = t0 s', for a message about ``intervals``."""
     total = sum(b - a for a, b in intervals)
     return (f"{len(intervals)} tooth periods ({total:.3g} s in all) from "
             f"t = {intervals[0][0]:.6g} s")
@@ -365,10 +367,10 @@ def _next_to(times, repaired) -> set:
 
 def _weak_teeth(t, u, times, repaired=()):
     """Tooth periods whose crest or trough stays under 0.6 of the neighbours' amplitude
-    (the smaller of the medians before and after):
-    there the member stood still or turned back (or a tooth is bad), so the waveform's
-    phase is not the angle. Periods next to a repaired pass are not counted (the repair
-    is reported as such). Returns (start, end) intervals [s]."""
+    (the smaller of the medians before and after): there the member stood still or
+    turned back (or a tooth is bad), so the waveform's phase is not the angle. Periods
+    next to a repaired pass are not counted (the repair is reported as such). Returns
+    (start, end) intervals [s]."""
     n = len(times) - 1
     size = _tooth_sizes(t, u, times)
     # A dip against both sides, not a trend: a variable-reluctance pickup's amplitude
