@@ -259,8 +259,10 @@ def cmd_measure(args) -> int:
                      columns=args.columns, channels=args.channels, say=_say)
     for member in ("pinion", "gear"):
         r = report[member]
+        noise = r["noise_to_amplitude"]
         _say(f"  {member}: {r['tooth_passes']} tooth passes from {r['first_pass_s']:.6g} to "
-             f"{r['last_pass_s']:.6g} s, noise/amplitude {r['noise_to_amplitude']:.3g}, "
+             f"{r['last_pass_s']:.6g} s, noise/amplitude "
+             f"{'not estimated' if noise is None else format(noise, '.3g')}, "
              f"{len(r['dropped_pulses_repaired_s'])} dropped and "
              f"{len(r['doubled_pulses_removed_s'])} doubled pulses repaired, "
              f"{len(r['doubtful_tooth_periods_s'])} doubtful tooth periods")

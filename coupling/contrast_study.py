@@ -120,8 +120,8 @@ def write_report(path: Path, scene, factors, noise_v, sample_rate_hz, report, m,
         "## The measuring chain",
         f"- tooth passes: pinion {report['pinion']['tooth_passes']}, gear "
         f"{report['gear']['tooth_passes']}; S known from {report['S_known_from_s']:.4g} s; "
-        f"noise/amplitude estimated {report['pinion']['noise_to_amplitude']:.3g} (pinion), "
-        f"{report['gear']['noise_to_amplitude']:.3g} (gear)",
+        "noise/amplitude estimated " + ", ".join(
+            f"{_num(report[m]['noise_to_amplitude'], '{:.3g}')} ({m})" for m in ("pinion", "gear")),
         f"- repairs: {len(report['pinion']['dropped_pulses_repaired_s'])} + "
         f"{len(report['gear']['dropped_pulses_repaired_s'])} dropped, "
         f"{len(report['pinion']['doubled_pulses_removed_s'])} + "

@@ -88,7 +88,9 @@ def _channel_report(p: PickupAngle, teeth: int) -> dict:
             "dropped_pulses_repaired_s": p.dropped, "doubled_pulses_removed_s": p.doubled,
             "doubtful_tooth_periods_s": [list(x) for x in p.unknown],
             "faint_tooth_periods_s": [list(x) for x in p.faint],
-            "amplitude_V": p.amplitude, "noise_to_amplitude": p.noise_ratio,
+            "amplitude_V": p.amplitude,
+            # estimated from the waveform between passes: not with --passes-only
+            "noise_to_amplitude": p.noise_ratio if np.isfinite(p.noise_ratio) else None,
             "offset_V": p.offset, "waveform_departure_from_sine": p.waveform_distortion,
             "angle_between_passes": "from the waveform's phase" if p.angle_samples is not None
             else "interpolated through the passes",

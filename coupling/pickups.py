@@ -69,7 +69,7 @@ class PickupAngle:
     faint: list = field(default_factory=list)       # (start, end) [s]: amplitude too low
     sample_times: np.ndarray | None = None
     angle_samples: np.ndarray | None = None
-    noise_ratio: float = 0.0           # noise std / waveform amplitude, estimated
+    noise_ratio: float = float("nan")  # noise std / waveform amplitude (from the waveform)
     amplitude: float = 0.0             # waveform amplitude [V], median over the teeth
     offset: float = 0.0                # the signal's offset [V], removed
     waveform_distortion: float = 0.0   # RMS departure of the waveform from a sine [-]
@@ -256,6 +256,7 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
     out = PickupAngle(times, angles, dropped, doubled, offset=float(offset))
     out.unknown = _weak_teeth(t, u, times, dropped)
     out.faint = _faint_teeth(t, u, times, dropped)
+    out.amplitude = float(np.median(_tooth_sizes(t, u, times)))   # the waveform's refines it
     if refine:
         _phase_refinement(t, u, teeth, out, down)
     if say:

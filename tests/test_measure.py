@@ -344,7 +344,7 @@ def test_passes_only_between_teeth(tmp_path):
     speed) and 1 % noise it is steadier than the waveform's phase (RMS error of S 1.4 um
     against 2.6 um: the phase reads noise the passes average), which is why the choice is
     the user's; both within 5 um of the closed-form S, and the report says which was
-    used."""
+    used (and, with --passes-only, that the noise was not estimated)."""
     fs, w = 200_000, 600.0
     t = np.arange(0, 0.1, 1 / fs)
     wobble = 50e-6 * np.sin(2 * np.pi * 200 * t)
@@ -370,4 +370,10 @@ def test_passes_only_between_teeth(tmp_path):
         report = json.loads((out / "measure.json").read_text())
         assert report["pinion"]["angle_between_passes"] == (
             "interpolated through the passes" if extra else "from the waveform's phase")
+        # The amplitude either way (1 V; through the passes from the crests, which the
+        # noise lifts by up to 3 of its deviations: measured 1.007 V); the noise is
+        # estimated from the waveform between passes, so not with --passes-only.
+        assert 0.99 < report["pinion"]["amplitude_V"] < 1.03
+        noise = report["pinion"]["noise_to_amplitude"]
+        assert noise is None if extra else noise == pytest.approx(0.01, rel=0.2)
     assert errs[True] < errs[False] < 5e-6
