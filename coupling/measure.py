@@ -173,7 +173,9 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
             warnings.append(f"{name}: the amplitude is under half its median over "
                             f"{describe_intervals(p.faint)} (a variable-reluctance pickup "
                             "at low speed?): S is left unknown there; the teeth are still "
-                            "counted")
+                            "counted" + ("; for such a pickup --passes-only is steadier (its "
+                                         "amplitude's ripple within a tooth reads as phase)"
+                                         if waveform_phase else ""))
         if p.unknown:
             warnings.append(f"{name}: {len(p.unknown)} tooth periods with a weak or one-sided "
                             f"waveform from t = {p.unknown[0][0]:.6g} s (a standstill, a "
