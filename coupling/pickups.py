@@ -116,35 +116,45 @@ def _noise_floor(u) -> float:
     """A robust estimate of the white noise's standard deviation [V]: the median absolute
     second difference (sigma sqrt(6) for white noise, times 0.6745 for a median), over the
     blocks of 1,000 samples where the signal itself changes least (a slow stretch of a
-    start-up, a standstill). Over-estimated when the waveform is fast everywhere, which
-    only makes the threshold that uses it a safer one."""
+    start-up, a standstill). Blocks that are partly constant (digital silence, a hold,
+    clipping) are no measure of the noise and are skipped; with none left the estimate is
+    0. Over-estimated when the waveform is fast everywhere, which only makes the
+    threshold that uses it a safer one."""
     d2 = np.abs(np.diff(u, 2))
     n = len(d2) // 1000
-    if n == 0:
-        return float(np.median(d2) / (0.6745 * np.sqrt(6.0)))
-    blocks = np.median(d2[:n * 1000].reshape(n, 1000), axis=1)
-    return float(np.percentile(blocks, 10) / (0.6745 * np.sqrt(6.0)))
+    blocks = d2[:n * 1000].reshape(n, 1000) if n else d2[None, :]
+    noisy = np.mean(blocks == 0.0, axis=1) < 0.05
+    if not noisy.any():
+        return 0.0
+    level = np.median(blocks[noisy], axis=1)
+    return float(np.percentile(level, 10) / (0.6745 * np.sqrt(6.0)))
 
 
 def _local_hysteresis(u, floor: float) -> np.ndarray:
-    """The Schmitt trigger's hysteresis at every sample [V]: 0.3 of the peak of the
-    half-cycle the sample lies in (a variable-reluctance pickup's amplitude follows the
-    speed, so one level for the whole record would miss a start-up's first teeth), and
-    never below ``floor``. Half-cycles whose peak stays under ``floor`` are noise about a
-    crossing (or a standstill): they take the smaller peak of the real half-cycles on
+    """The Schmitt trigger's hysteresis at every sample [V]: 0.3 of the median peak of the
+    five real half-cycles around the sample's (a variable-reluctance pickup's amplitude
+    follows the speed, so one level for the whole record would miss a start-up's first
+    teeth; the median keeps a glitch's short half-cycle from arming the trigger), never
+    below ``floor``. Half-cycles whose peak stays under ``floor`` are noise about a
+    crossing (or a standstill): they take the lower level of the real half-cycles on
     either side."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
     cuts = np.flatnonzero(np.signbit(u[1:]) != np.signbit(u[:-1])) + 1
     starts = np.r_[0, cuts]
     peaks = np.maximum.reduceat(np.abs(u), starts)
     real = peaks > floor
     if not real.any():
         return np.full(len(u), floor)
+    around = np.median(sliding_window_view(np.pad(peaks[real], 2, mode="edge"), 5), axis=1)
+    level_real = np.full(len(peaks), np.inf)
+    level_real[real] = np.maximum(0.3 * around, floor)
     k = np.arange(len(peaks))
     before = np.maximum.accumulate(np.where(real, k, -1))
     after = np.minimum.accumulate(np.where(real, k, len(k))[::-1])[::-1]
-    left = np.where(before >= 0, peaks[np.maximum(before, 0)], np.inf)
-    right = np.where(after < len(k), peaks[np.minimum(after, len(k) - 1)], np.inf)
-    level = np.maximum(0.3 * np.minimum(left, right), floor)
+    left = np.where(before >= 0, level_real[np.maximum(before, 0)], np.inf)
+    right = np.where(after < len(k), level_real[np.minimum(after, len(k) - 1)], np.inf)
+    level = np.where(real, level_real, np.minimum(left, right))
     return np.repeat(level, np.diff(np.r_[starts, len(u)]))
 
 
@@ -204,10 +214,11 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
         raise GearsInputError(f"{name}: the signal is not a number at t = "
                               f"{t[np.argmax(bad)]:.6g} s ({int(bad.sum())} samples)")
     amplitude = np.percentile(np.abs(u - np.median(u)), 95)
-    # The trigger's floor: clear of the noise (6 sigma: no crossing of its own in a
-    # record's length) and of a small signal's bias, never above the fixed 0.3 of the
-    # amplitude that a constant-amplitude signal gets.
-    floor = min(max(6.0 * _noise_floor(u), 0.02 * amplitude), 0.3 * amplitude)
+    # The trigger's floor: clear of the white noise (6 sigma: no crossing of its own in a
+    # record's length) and of what it does not see, a slow interference (mains hum) or a
+    # bias, up to a tenth of the amplitude; never above the fixed 0.3 of the amplitude
+    # that a constant-amplitude signal gets.
+    floor = min(max(6.0 * _noise_floor(u), 0.1 * amplitude), 0.3 * amplitude)
     offset = np.median(u)
     for _ in range(3):
         # A WAV file's unsigned samples sit at mid-range, a pickup's conditioning may add
@@ -247,7 +258,8 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
             f"{name}: the sample rate {fs:.4g} Hz gives {fastest:.2g} samples per tooth "
             f"period at the highest tooth-pass frequency ({fs / fastest:.4g} Hz); at least "
             f"{MIN_SAMPLES_PER_TOOTH} are needed: sample at "
-            f"{MIN_SAMPLES_PER_TOOTH * fs / fastest:.4g} Hz or more")
+            f"{MIN_SAMPLES_PER_TOOTH * fs / fastest:.4g} Hz or more (or, if the member "
+            "turns slower than that, noise or interference crosses zero: check the signal)")
     half_window = 0.125 / fs * samples_per_tooth
     times = _refine(t, u, up, half_window)
     down = _refine(t, -u, _schmitt(u, hyst, rising=False), half_window)
@@ -255,7 +267,8 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
     angles = 2 * np.pi / teeth * np.arange(len(times))
     out = PickupAngle(times, angles, dropped, doubled, offset=float(offset))
     out.unknown = _weak_teeth(t, u, times, dropped)
-    out.faint = _faint_teeth(t, u, times, dropped)
+    # A faint period that is already unknown (a bad tooth, a standstill) is said once.
+    out.faint = [f for f in _faint_teeth(t, u, times, dropped) if f not in out.unknown]
     out.amplitude = float(np.median(_tooth_sizes(t, u, times)))   # the waveform's refines it
     if refine:
         _phase_refinement(t, u, teeth, out, down)
@@ -704,13 +717,13 @@ def write_csv(signals: dict, path) -> None:
 ROLES = ("time_s", "pinion_V", "gear_V", "accel_m_per_s2")   # what measure reads, in order
 
 
-def _delimiter(header: str) -> str | None:
-    """The CSV's delimiter, from its header line: comma, semicolon or tab (a DAQ's export
-    uses any of them); None splits on white space."""
-    for d in (",", ";", "\t"):
-        if d in header:
-            return d
-    return None
+def _delimiter(line: str) -> str | None:
+    """The CSV's delimiter, from its first row of numbers (a name in the header may hold
+    a comma; numbers do not): comma, semicolon or tab, whichever it uses most (a DAQ's
+    export uses any of them); None splits on white space."""
+    counts = {d: line.count(d) for d in ("\t", ";", ",")}
+    best = max(counts, key=counts.get)       # the most used; a tie goes to tab, then ;
+    return best if counts[best] else None
 
 
 def read_signals(path, columns=None, channels=None) -> dict:
@@ -726,7 +739,16 @@ def read_signals(path, columns=None, channels=None) -> dict:
     path = Path(path)
     if not path.is_file():
         raise GearsInputError(f"{path}: expected a pickup signal file (CSV or WAV)")
-    if path.suffix.lower() == ".wav":
+    for given, what in ((columns, "columns"), (channels, "channels")):
+        if given and len(set(given)) != len(given):
+            raise GearsInputError(f"{path}: {what} {list(given)}: expected each one once (a "
+                                  "channel read twice makes S meaningless)")
+    wav = path.suffix.lower() == ".wav"
+    if (columns and wav) or (channels and not wav):
+        raise GearsInputError(f"{path}: " + ("columns name a CSV's columns: for a WAV file "
+                                             "give channels" if wav else "channels number a "
+                                             "WAV file's channels: for a CSV give columns"))
+    if wav:
         from scipy.io import wavfile
 
         try:
@@ -750,12 +772,13 @@ def read_signals(path, columns=None, channels=None) -> dict:
         raise GearsInputError(f"{path}: columns {wanted}: expected 3 or 4 names (time, "
                               "pinion, gear[, accelerometer])")
     try:
-        lines = path.read_text().splitlines()
-        delimiter = _delimiter(lines[0]) if lines else ","
+        lines = path.read_text(encoding="utf-8-sig").splitlines()    # a BOM is no name
+        delimiter = _delimiter(lines[1] if len(lines) > 1 else lines[0]) if lines else ","
         names = [n.strip() for n in lines[0].split(delimiter)] if lines else []
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)      # no rows: said below
-            data = np.loadtxt(path, delimiter=delimiter, skiprows=1, ndmin=2)
+            data = np.loadtxt(path, delimiter=delimiter, skiprows=1, ndmin=2,
+                              encoding="utf-8-sig")
     except (ValueError, UnicodeDecodeError) as exc:
         raise GearsInputError(f"{path}: expected CSV with a header line and numbers ({exc})") \
             from None

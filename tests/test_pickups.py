@@ -168,14 +168,14 @@ def test_a_reversal_is_reported_never_a_silently_wrong_S(tmp_path):
 def test_a_variable_reluctance_start_up_is_counted_from_its_first_teeth():
     """A passive (variable-reluctance) pickup's amplitude follows the speed: a start-up
     from rest at 4,000 rad/s^2 (closed form theta = alpha t^2 / 2, 14 teeth), the
-    amplitude 1 V at 1,200 rad/s, 1 % noise. The trigger's level follows each
-    half-cycle's peak, so the first pass is the constant-amplitude pickup's (within one
-    tooth, about 15 ms, where the amplitude is 5 % of full), not the 72 ms (24 % of full
-    speed) that one level for the whole record gives. Where the amplitude is under half
-    its median the angle between the passes is left unknown and reported (faint), the
-    teeth still counted: after 0.15 s (the faint stretch ends at about 0.1 s, a third of
-    full speed) both pickups' angles are the closed form's less the same whole number of
-    teeth (to 1e-3 rad; a tooth is 0.45 rad; measured 2e-5 apart), RMS error < 1e-3 rad
+    amplitude 1 V at 1,200 rad/s, 1 % noise. The trigger's level follows the half-cycles'
+    peaks down to a tenth of the amplitude, so the passes are counted from about 21 ms
+    (the amplitude 7 % of full; the constant-amplitude pickup's first pass: 15 ms) instead
+    of the 72 ms (24 % of full speed) that one level for the whole record gives. Where the
+    amplitude is under half its median the angle between the passes is left unknown and
+    reported (faint), the teeth still counted: after 0.15 s (the faint stretch ends at
+    about 0.1 s) both pickups' angles are the closed form's less a whole number of teeth
+    (to 1e-3 rad; a tooth is 0.45 rad; measured 2e-5 from one tooth), RMS error < 1e-3 rad
     (measured 3.7e-4)."""
     t = np.arange(0.0, 0.3, 1.0 / FS)
     alpha = 4000.0
@@ -195,10 +195,53 @@ def test_a_variable_reluctance_start_up_is_counted_from_its_first_teeth():
             assert np.all(np.isnan(p.angle(t)[(t > p.faint[0][0]) & (t < p.faint[-1][1])]))
         else:
             assert not p.faint
-    one_tooth_s = 2 * np.pi / TEETH / (alpha * first["active"])      # at that speed
-    assert abs(first["variable-reluctance"] - first["active"]) < one_tooth_s
-    assert first["variable-reluctance"] < 0.02
-    assert abs(offset["variable-reluctance"] - offset["active"]) < 1e-3
+    assert first["active"] < first["variable-reluctance"] < 0.03
+    tooth = 2 * np.pi / TEETH
+    teeth_apart = (offset["variable-reluctance"] - offset["active"]) / tooth
+    assert abs(teeth_apart - round(teeth_apart)) * tooth < 1e-3
+
+
+def _upward_crossings(angle) -> int:
+    """Closed form: how many times sin(N angle) crosses zero upwards over ``angle``."""
+    return int(np.floor(TEETH * angle[-1] / (2 * np.pi))
+               - np.ceil(TEETH * angle[0] / (2 * np.pi)) + 1)
+
+
+def _cases_the_trigger_must_not_fall_for():
+    t = np.arange(0.0, 0.1, 1.0 / FS)
+    for omega in (1200.0, 200.0):               # 75 and 450 samples a tooth
+        angle = 0.1 + omega * t
+        live = t >= 0.02
+        u = synthesize(t, angle, TEETH, noise=0.03, seed=1)
+        yield f"{omega:g} rad/s, digital silence first", np.where(live, u, 0.0), angle[live]
+        yield f"{omega:g} rad/s, an ADC hold first", np.where(live, u, 0.5), angle[live]
+        yield (f"{omega:g} rad/s, clipped", np.clip(synthesize(
+            t, angle, TEETH, amplitude=3.0, noise=0.03, seed=3), -1, 1), angle)
+        yield (f"{omega:g} rad/s, 3 % mains hum", synthesize(t, angle, TEETH, noise=0.005,
+                                                          seed=2)
+               + 0.03 * np.sin(2 * np.pi * 50 * t), angle)
+        still = np.where(t < 0.05, 0.1, 0.1 + omega * (t - 0.05))
+        yield (f"{omega:g} rad/s, variable reluctance, standstill in 5 % hum",
+               synthesize(t, still, TEETH, noise=0.005, seed=2, kind="variable-reluctance")
+               + 0.05 * np.sin(2 * np.pi * 50 * t), still[t >= 0.05])
+        glitched = synthesize(t, angle, TEETH, noise=0.01, seed=3)
+        for i in np.flatnonzero((glitched[:-1] < 0) & (glitched[1:] >= 0))[::10]:
+            glitched[i + 3:i + 5] -= 0.25          # a short dip just after a crossing
+        yield f"{omega:g} rad/s, glitches of 0.25 V", glitched, angle
+
+
+@pytest.mark.parametrize("name, u, live_angle", list(_cases_the_trigger_must_not_fall_for()))
+def test_what_the_trigger_must_not_count(name, u, live_angle):
+    """Signals from a bench, each with the closed-form count of tooth passes (the upward
+    zero crossings of sin(N theta) while the member turns): digital silence or an ADC
+    hold before the record starts, clipping, mains hum (alone at a standstill, for a
+    variable-reluctance pickup), short glitches after crossings. Exactly that count,
+    nothing repaired (the trigger's level follows the neighbouring half-cycles' median
+    peak, and its floor a tenth of the amplitude, which hum and silence do not reach)."""
+    t = np.arange(0.0, 0.1, 1.0 / FS)
+    p = pickup_angle(t, u, TEETH, name)
+    assert len(p.pass_times) == _upward_crossings(live_angle), name
+    assert not (p.dropped or p.doubled), name
 
 
 def test_a_signal_that_is_not_a_number_is_an_error():
@@ -265,6 +308,32 @@ def test_pickup_files_that_are_not_what_they_should_be(tmp_path, content, match)
     with pytest.raises(GearsInputError, match=match) as err:
         read_signals(path)
     assert "signals.csv" in str(err.value)
+
+
+def test_a_data_loggers_layouts_and_the_mistakes_made_with_them(tmp_path):
+    """A header with a byte-order mark and a tab file whose names hold commas read as
+    they should; a channel or column named twice (S would be meaningless), and columns
+    for a WAV or channels for a CSV, are errors naming the file."""
+    from scipy.io import wavfile
+
+    from coupling.pickups import read_signals
+
+    rows = "".join(f"{k * 1e-5}\t{k}\t{-k}\n" for k in range(20))
+    (tmp_path / "bom.csv").write_text("\ufefftime_s,pinion_V,gear_V\n"
+                                      + rows.replace("\t", ","), encoding="utf-8")
+    (tmp_path / "tab.csv").write_text("time, s\tpinion, V\tgear, V\n" + rows)
+    for name, columns in (("bom.csv", None), ("tab.csv", ["time, s", "pinion, V", "gear, V"])):
+        sig = read_signals(tmp_path / name, columns)
+        assert sig["gear_V"][3] == -3.0 and sig["time_s"][2] == 2e-5, name
+    wavfile.write(tmp_path / "x.wav", 1000, np.zeros((20, 3), np.float32))
+    for path, kw, match in ((tmp_path / "x.wav", {"channels": [1, 1]}, "each one once"),
+                            (tmp_path / "bom.csv", {"columns": ["time_s", "gear_V", "gear_V"]},
+                             "each one once"),
+                            (tmp_path / "x.wav", {"columns": ["a", "b", "c"]}, "give channels"),
+                            (tmp_path / "bom.csv", {"channels": [1, 2]}, "give columns")):
+        with pytest.raises(GearsInputError, match=match) as err:
+            read_signals(path, **kw)
+        assert path.name in str(err.value)
 
 
 def test_a_wav_that_is_no_wav_and_a_time_that_is_nan(tmp_path):
