@@ -156,9 +156,11 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
     sig = read_signals(signals_path, columns, channels)
     t = np.asarray(sig["time_s"], float)
     where = str(signals_path)
-    pinion = pickup_angle(t, sig["pinion_V"], info.pinion_teeth, f"{where}: pinion_V", say,
+    # Without pickup_angle's own messages: what it would say is in the warnings below and
+    # the report's repairs, and said once.
+    pinion = pickup_angle(t, sig["pinion_V"], info.pinion_teeth, f"{where}: pinion_V",
                           refine=waveform_phase)
-    gear = pickup_angle(t, sig["gear_V"], info.gear_teeth, f"{where}: gear_V", say,
+    gear = pickup_angle(t, sig["gear_V"], info.gear_teeth, f"{where}: gear_V",
                         refine=waveform_phase)
     S = relative_displacement(t, pinion, gear, info.pinion_radius_m, info.gear_radius_m,
                               reference_m)
