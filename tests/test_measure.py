@@ -214,6 +214,56 @@ def test_measure_with_options_and_wav(tmp_path):
     assert np.abs(err - err.mean()).max() < 1e-6
 
 
+def test_S_from_closed_form_rotations_keeps_sign_radius_and_mean_removal(tmp_path):
+    """A round trip that shares no code with the measurement: both rotations are closed
+    forms written here, phi_p(t) = Phi(t) + a_p(t) / r_p and
+    phi_g(t) = (r_p / r_g) Phi(t) - a_g(t) / r_g + 0.3 rad [rad], with a start-up
+    Phi(t) = 0.1 + 300 t + 1500 t^2 (300 to 600 rad/s over 0.1 s), a_p = 40 um sin(2 pi
+    150 t) + 20 um and a_g = 30 um sin(2 pi 230 t + 0.4) [m]; the pickups are
+    u = sin(N phi) at 200 kHz (N = 14 and 35, r_p = 7 mm, r_g = 17.5 mm). By the
+    definition of S on the pinion's pitch circle, S = r_p phi_p - r_g phi_g = a_p + a_g
+    + const, positive when the pinion leads (rotor/gear.py: S_p - S_g).
+
+    `measure` (coupling/measure.py, pickups.py) must give, where S is known, exactly
+    S - mean(S over the known samples) (the default), or that plus --reference-m: no
+    error mean is removed before comparing, so the convention is pinned. Tolerances: the
+    largest error under 0.5 um, half of what a 1 % scale error of S would make (its
+    departure from the mean reaches 70 um), measured 0.26 um; the least-squares
+    coefficients of a_p and a_g in the measured S are +1 within 1 % (a flipped sign gives
+    -1; a radius wrong by 1 % leaves r_p Phi / 100, about 3 mm, of the start-up in S)."""
+    import h5py
+
+    fs, teeth, radii = 200e3, (14, 35), (0.007, 0.0175)
+    t = np.arange(0.0, 0.1, 1 / fs)
+    Phi = 0.1 + 300.0 * t + 0.5 * 3000.0 * t ** 2
+    a_p = 40e-6 * np.sin(2 * np.pi * 150 * t) + 20e-6
+    a_g = 30e-6 * np.sin(2 * np.pi * 230 * t + 0.4)
+    phi_p = Phi + a_p / radii[0]
+    phi_g = radii[0] / radii[1] * Phi - a_g / radii[1] + 0.3
+    S_true = a_p + a_g                               # r_p phi_p - r_g phi_g - 0.3 r_g
+    path = tmp_path / "closed_form.csv"
+    np.savetxt(path, np.c_[t, np.sin(teeth[0] * phi_p), np.sin(teeth[1] * phi_g)],
+               delimiter=",", header="time_s,pinion_V,gear_V", comments="", fmt="%.12g")
+    info = MeshInfo(teeth[0], teeth[1], radii[0], radii[1])
+    for reference in (None, 1e-4):
+        out = tmp_path / f"ref_{reference}"
+        report = measure(path, out, info, reference_m=reference, plots=False,
+                         say=lambda m: None)
+        assert report["warnings"] == []
+        with h5py.File(out / "measured.h5") as f:
+            S = f["S_m"][()]
+        known = np.isfinite(S)
+        assert known.mean() > 0.98                   # from the first passes (~1 ms) on
+        expected = S_true - S_true[known].mean() + (reference or 0.0)
+        err = np.abs(S[known] - expected[known]).max()
+        assert err < 0.5e-6, (reference, err)
+        X = np.c_[a_p[known], a_g[known], np.ones(known.sum())]
+        c_p, c_g, _ = np.linalg.lstsq(X, S[known], rcond=None)[0]
+        print(f"reference {reference}: largest error {err * 1e6:.3f} um, coefficients "
+              f"{c_p:.6f} {c_g:.6f}")
+        assert c_p == pytest.approx(1.0, rel=0.01) and c_g == pytest.approx(1.0, rel=0.01)
+
+
 def test_a_daq_file_with_its_own_column_names_and_channel_order(tmp_path, capsys):
     """What a data logger writes: a semicolon CSV with its own names, the channels in
     another order (--columns time,pinion,gear,accel names them), and a WAV with the
