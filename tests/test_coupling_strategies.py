@@ -60,8 +60,9 @@ def test_three_strategies_agree_on_the_grinder_start():
 def _stiff_pair(k_b=1e9, m_h=1e-3, k_h=1e7):
     """A 1 kg disk on a bearing of radial stiffness k_b [N/m] into a one-mode housing of
     mass m_h [kg] and stiffness k_h [N/m] along y; the disk starts at 0.1 m/s along y.
-    One plain exchange multiplies the seat-motion error by about
-    -k_b (4 m_r/dt^2) / (4 m_r/dt^2 + k_b) / (4 m_h/dt^2 + k_h)  (about -20 at dt = 10 us)."""
+    One plain exchange multiplies the seat-motion error by
+    -k_b (4 m_r/dt^2) / (4 m_r/dt^2 + k_b) / (4 m_h/dt^2 + k_h)  (exchange_factor: -19.5 at
+    dt = 10 us)."""
     shaft = Shaft("s", length=0.1, d_outer=0.01, E=2e11, G=8e10, rho=0.0, beam_elements=1)
     modes = ModesData(
         frequencies_hz=np.array([np.sqrt(k_h / m_h) / (2 * np.pi)]),
@@ -75,6 +76,70 @@ def _stiff_pair(k_b=1e9, m_h=1e-3, k_h=1e7):
     model = assemble([shaft], elements, block=housing_block(modes))
     v0 = 0.1 * model.layout.translation_row("s", 0.0, (0, 1, 0))
     return model, np.zeros(model.n), v0
+
+
+def exchange_factor(k_b, m_r, m_h, k_h, dt, beta=0.25):
+    """The closed-form factor by which one plain Dirichlet-Neumann exchange multiplies the
+    seat-motion error of a Newmark step (docs/numerics.md, "Rotor-housing coupling"), for
+    a disk m_r [kg] on a bearing k_b [N/m] into a one-mode housing (seat modal mass m_h
+    [kg], stiffness k_h [N/m]). With c = 1/(beta dt^2): the rotor, solved with the seat
+    held, moves by k_b e / (c m_r + k_b) per seat error e, so the bearing force on the
+    seat changes by -k_b c m_r / (c m_r + k_b) e (the rotor side's effective stiffness in
+    series with the bearing), and the housing answers with 1 / (c m_h + k_h) of it:
+        lambda = -k_b c m_r / ((c m_r + k_b) (c m_h + k_h)).
+    The exchange is linear, so every exchange has this factor; |lambda| > 1 diverges."""
+    c = 1.0 / (beta * dt * dt)
+    return -k_b * c * m_r / ((c * m_r + k_b) * (c * m_h + k_h))
+
+
+class _SeatRecorder(PartitionedStepper):
+    """The plain exchange, recording the seat displacement S Delta_H~ [m] the housing
+    answers with at each exchange (its successive differences are the guesses' errors
+    times lambda - 1, so their ratios are lambda)."""
+
+    def _housing_step(self, F_H, s0, dt):
+        d_H = super()._housing_step(F_H, s0, dt)
+        self.seats.append(float((self.S @ d_H)[1]))          # the seat's y
+        return d_H
+
+
+@pytest.mark.parametrize("k_b, expected_words", [
+    (1e9, "growing x19.5 per exchange"),          # the README's case
+    (1e8, "growing x2 per exchange"),
+    (1e7, None),                                  # |lambda| = 0.2: converges
+])
+def test_fixed_point_exchange_factor_is_the_closed_form(k_b, expected_words):
+    """Reference: exchange_factor's closed form for the disk of _stiff_pair (m_r = 1 kg)
+    on a bearing k_b into a housing mode of m_h = 1 g and k_h = 1e7 N/m, Newmark at
+    dt = 10 us (beta dt^2 / m_h = 2.5e-8 m/N): lambda = -19.51 at k_b = 1e9 N/m (the
+    README's stiff bearing), -1.995 at 1e8 and -0.19995 at 1e7 N/m. The ratio of
+    successive changes of the housing's answer (the seat error's growth, signed) is
+    lambda within 1 % at every exchange of the first step (measured 4e-16 to 4e-13); the
+    failure message's factor, (last / first residual)^(1/(n - 1)), is |lambda| within
+    1 %; at k_b = 1e7 N/m the step converges (no failure)."""
+    dt = 1e-5
+    lam = exchange_factor(k_b, 1.0, 1e-3, 1e7, dt)
+    model, q0, v0 = _stiff_pair(k_b=k_b)
+    stepper = _SeatRecorder(model, "fixed-point")
+    stepper.seats = []
+    if expected_words is None:
+        stats = integrate(model, stepper, dt, dt, q0, v0, max_halvings=0)
+        assert stats.status == "ok" and stepper.max_interface_seen == len(stepper.seats)
+    else:
+        with pytest.raises(IntegrationError) as err:
+            integrate(model, stepper, dt, dt, q0, v0, max_halvings=0)
+        message = str(err.value)
+        assert expected_words in message, message
+        printed = float(message.split("growing x")[1].split(" ")[0])
+        assert printed == pytest.approx(abs(lam), rel=0.01), (printed, lam)
+    changes = np.diff(stepper.seats)
+    ratios = changes[1:] / changes[:-1]
+    # While the changes are well above the rotor's Newton tolerance (rtol 1e-8).
+    ratios = ratios[: 4 if abs(lam) < 1 else None]
+    print(f"k_b = {k_b:g}: lambda = {lam:.6g}, largest deviation "
+          f"{np.abs(ratios / lam - 1).max():.2g} over {len(ratios)} exchanges")
+    assert len(ratios) >= 3
+    np.testing.assert_allclose(ratios, lam, rtol=0.01)
 
 
 def test_stiff_bearing_fixed_point_diverges_condensed_and_aitken_converge():
@@ -149,6 +214,57 @@ def test_residual_flexibility_restores_the_static_seat_compliance(residual):
     np.testing.assert_allclose(model.K @ x, F * row, atol=1e-9 * F)
     g = phi1 ** 2 / w1 ** 2 + (phi2 ** 2 / w2 ** 2 if residual else 0.0)
     np.testing.assert_allclose(row @ x, F * (1 / k_b + g), rtol=1e-9)
+
+
+def test_two_seats_with_a_full_residual_flexibility_have_the_series_static_compliance():
+    """Reference: closed form (README "The coupled grinder", coupling/modal_housing.py:
+    the residual flexibility, a massless static correction in series with each bearing).
+    Two seats a and b on a grounded housing (no rigid-body modes) with two elastic modes
+    (800 and 2600 Hz, random shapes at both seats) and a full 6 x 6 residual flexibility
+    G_file = B B^T (random B, entries up to 3e-7 m/N, every seat-to-seat term nonzero);
+    only mode 1 is kept, so select_modes adds mode 2's phi phi^T / w^2 to it. One massless
+    shaft per seat (one of them oblique), each on one isotropic bearing k_b = 2e7 N/m
+    (radial and axial) into its seat. A static force on the two bearing points then
+    deflects them by
+        u = (I / k_b + G_file + sum over both modes phi phi^T / w^2) F,
+    the bearing in series with the seats' whole static flexibility, coupled between the
+    seats. The 6 x 6 compliance of the model (K solved for a unit force on each of the six
+    components) matches it to 1e-9 of its largest term (measured 1.5e-14); without the
+    seat-to-seat terms of G_file it would be off by up to their size, 1e-7 m/N."""
+    rng = np.random.default_rng(14)
+    k_b = 2e7
+    B = 1.5e-4 * rng.standard_normal((6, 6))
+    G_file = B @ B.T
+    assert np.abs(G_file[:3, 3:]).min() > 1e-10          # seat-to-seat terms everywhere
+    w = 2 * np.pi * np.array([800.0, 2600.0])
+    phi = 1.2 * rng.standard_normal((2, 3, 2))            # (seat, direction, mode)
+    full = ModesData(
+        frequencies_hz=w / (2 * np.pi), modal_masses_kg=np.ones(2), damping_ratios=np.zeros(2),
+        seat_names=("a", "b"), phi_seats=phi, residual_flexibility_m_per_N=G_file,
+        sensor_names=(), phi_sensors=np.zeros((0, 3, 2)), points=np.zeros((0, 3)),
+        cells=np.zeros((0, 4), int), cell_type="tetra", mode_shapes=np.zeros((2, 0, 3)),
+        n_rigid_modes=0, total_mass_kg=1.0)
+    kept = select_modes(full, n_modes=1)
+    P = phi.reshape(6, 2)
+    expected = np.eye(6) / k_b + G_file + (P / w ** 2) @ P.T
+    shafts = [Shaft("s1", length=0.1, d_outer=0.01, E=2e11, G=8e10, rho=0.0, beam_elements=1),
+              Shaft("s2", length=0.1, d_outer=0.01, E=2e11, G=8e10, rho=0.0, beam_elements=1,
+                    start=np.array([0.0, 0.05, 0.0]), direction=np.array([0.0, 0.6, 0.8]))]
+    elements = [Disk("d1", "s1", 0.0, 0.5, Ip=1e-4, Id=1e-4),
+                Disk("d2", "s2", 0.0, 0.5, Ip=1e-4, Id=1e-4),
+                Bearing("ba", "s1", 0.0, k_r=k_b, k1=k_b, seat="a"),
+                Bearing("bb", "s2", 0.0, k_r=k_b, k1=k_b, seat="b")]
+    model = assemble(shafts, elements, block=housing_block(kept, residual_flexibility=True))
+    lay = model.layout
+    rows = np.array([lay.translation_row(s, 0.0, e) for s in ("s1", "s2") for e in np.eye(3)])
+    # Each shaft on one bearing is free to turn and to pivot about it; the loaded rows are
+    # orthogonal to those motions, so least squares gives their deflections uniquely.
+    X = np.linalg.lstsq(model.K, rows.T, rcond=1e-14)[0]
+    np.testing.assert_allclose(model.K @ X, rows.T, atol=1e-9)
+    compliance = rows @ X
+    worst = np.abs(compliance - expected).max() / np.abs(expected).max()
+    print(f"largest compliance error {worst:.2g} of {np.abs(expected).max():.3g} m/N")
+    assert worst < 1e-9, worst
 
 
 def test_residual_flexibility_seat_dofs_are_massless_and_the_run_starts():
