@@ -4,7 +4,7 @@ Every case builds rotor.shaft.Shaft objects (plus Disk / Bearing where needed), 
 them with rotor.model.assemble, and solves K x = w^2 M x with scipy.linalg.eigh (or, with
 spin, the gyroscopic quadratic problem as a first-order state-space problem).
 
-References are /work/shared/reference/validation.md unless a docstring says otherwise.
+References are docs/validation.md unless a docstring says otherwise.
 
 About "Euler-Bernoulli" here: rotor/beam.py keeps the rotary inertia of the section when
 ``shear=False`` (Phi = 0 gives "Euler-Bernoulli with rotary inertia", i.e. the Rayleigh
@@ -18,6 +18,7 @@ tabulated beta_n L), and the tabulated beta_n L are checked on a slender shaft
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -36,7 +37,7 @@ G_STEEL = E_STEEL / (2.0 * (1.0 + NU_STEEL))
 LATERAL = ("v", "w", "theta_y", "theta_z")
 CONSTRAINED = {"free": (), "pinned": ("v", "w"), "clamped": LATERAL}
 
-BETA_L = {  # validation.md
+BETA_L = {  # docs/validation.md
     ("free", "free"): (4.7300, 7.8532, 10.9956, 14.1372),
     ("pinned", "pinned"): tuple(n * math.pi for n in range(1, 5)),
     ("clamped", "free"): (1.8751, 4.6941, 7.8548, 10.9955),
@@ -179,7 +180,7 @@ def rates(h, err):
 # ---------------------------------------------------------------- bending, EB shaft
 def test_rayleigh_reference_reproduces_tabulated_beta_L():
     """Oracle check: the frequency-determinant solver without rotary inertia reproduces the
-    validation.md beta_n L for all three end conditions to their 4 printed decimals
+    docs/validation.md beta_n L for all three end conditions to their 4 printed decimals
     (|d(beta L)| < 6e-5)."""
     A, I = section(0.02)
     scale = math.sqrt(E_STEEL * I / (RHO_STEEL * A))
@@ -192,7 +193,7 @@ def test_free_free_bending_mesh_convergence():
     """Free-free Euler-Bernoulli steel shaft, L = 1 m, d = 0.02 m, 4/8/16/32 elements.
 
     Reference: exact Rayleigh-beam frequencies (the model's Phi = 0 physics, see the module
-    docstring), whose no-rotary-inertia limit is validation.md beta_n L = 4.7300, 7.8532,
+    docstring), whose no-rotary-inertia limit is docs/validation.md beta_n L = 4.7300, 7.8532,
     10.9956, 14.1372. Modes 1-4, each in both planes, rigid-body modes skipped.
     Tolerance: error decreasing monotonically, final (32 elements) relative error < 0.1 %
     for every mode, and observed rate between the last two meshes > 3 (cubic Hermite:
@@ -244,7 +245,7 @@ def test_bending_supported_mesh_convergence(bc):
 
 @pytest.mark.parametrize("bc", list(BETA_L))
 def test_bending_matches_tabulated_beta_L_slender(bc):
-    """validation.md closed forms omega_n = (beta_n L)^2 sqrt(E I / (rho A L^4)) with the
+    """docs/validation.md closed forms omega_n = (beta_n L)^2 sqrt(E I / (rho A L^4)) with the
     tabulated beta_n L (free-free, pinned-pinned, clamped-free), first 4 elastic modes, each
     in both planes. Slender EB shaft L = 1 m, d = 0.005 m (L/d = 200), 32 elements, so that
     the model's rotary inertia shifts the frequencies by < 0.03 %.
@@ -261,7 +262,7 @@ def test_bending_matches_tabulated_beta_L_slender(bc):
 def test_torsion_clamped_free_convergence():
     """Torsion, clamped-free (theta_x removed at station 0), torsion mesh 4..64 elements.
 
-    Reference: validation.md omega_n = (2n - 1) pi / (2L) sqrt(G / rho), modes 1-3.
+    Reference: docs/validation.md omega_n = (2n - 1) pi / (2L) sqrt(G / rho), modes 1-3.
     Tolerance: monotone convergence, observed rate 2 +- 0.2 between the last two meshes
     (linear elements, consistent mass: error ~ h^2), final error (64 elements) < 1e-3 for
     modes 1-3. Also: the torsion-only model gives the same torsion block."""
@@ -296,7 +297,7 @@ def test_axial_clamped_free_convergence():
     """Axial (u DOFs of the beam part), clamped-free (u removed at node 0), 4..64 beam
     elements.
 
-    Reference: validation.md omega_n = (2n - 1) pi / (2L) sqrt(E / rho), modes 1-3.
+    Reference: docs/validation.md omega_n = (2n - 1) pi / (2L) sqrt(E / rho), modes 1-3.
     Tolerance: monotone convergence, rate 2 +- 0.2 (linear axial elements, consistent mass),
     final error < 1e-3."""
     L, d = 1.0, 0.02
@@ -324,14 +325,14 @@ def test_axial_clamped_free_convergence():
 
 # ---------------------------------------------------------- Timoshenko vs EB (Rayleigh)
 def kappa_cowper(nu):
-    return 6.0 * (1.0 + nu) / (7.0 + 6.0 * nu)      # validation.md, solid section
+    return 6.0 * (1.0 + nu) / (7.0 + 6.0 * nu)      # docs/validation.md, solid section
 
 
 def test_timoshenko_stubby_pinned_pinned():
     """Stubby steel shaft L/d = 5 (L = 0.1 m, d = 0.02 m), pinned-pinned, 64 elements.
 
     Reference: exact Timoshenko dispersion relation, lower root, k = n pi / L, Cowper's
-    kappa = 6 (1 + nu) / (7 + 6 nu) (validation.md); modes n = 1-4, both planes.
+    kappa = 6 (1 + nu) / (7 + 6 nu) (docs/validation.md); modes n = 1-4, both planes.
     Tolerance: 0.5 % relative. Also: the EB model (shear=False, with rotary inertia)
     matches w^2 = EI k^4 / (rho A + rho I k^2) to 0.5 %, and Timoshenko is clearly lower
     than EB: by more than 2 % on mode 1, and by the exact ratio to within 0.1 %."""
@@ -487,7 +488,7 @@ def test_gyroscopic_whirl_rigid_rotor_with_disk(Omega):
     L = 0.4 m) with a disk m = 10 kg, Ip = 0.2, Id = 0.1 kg m^2 at the middle, on two
     isotropic linear bearings k_r = 1e6 N/m (axial k1 = 1e6 N/m) at a = 0.2 m either side.
 
-    Reference: rigid-rotor closed form (validation.md, rotor references: gyroscopic split,
+    Reference: rigid-rotor closed form (docs/validation.md, rotor references: gyroscopic split,
     coincident at Omega = 0): conical modes Id w^2 -/+ Ip Omega w - 2 k a^2 = 0, i.e.
     w_f = (Ip Omega + sqrt((Ip Omega)^2 + 8 k a^2 Id)) / (2 Id), w_b = (-Ip Omega + sqrt(.))
     / (2 Id); cylindrical w = sqrt(2 k / m) independent of Omega.
@@ -525,6 +526,118 @@ def test_gyroscopic_whirl_rigid_cylinder_shaft_only():
     for Omega in (0.0, 1000.0):
         errs, w_f, w_b = rigid_rotor_check(model, Omega, m, Ip, Id, L / 2, k, L / 2, 5e-3)
         print(f"\nrigid cylinder, Omega = {Omega}: w_f = {w_f:.3f}, w_b = {w_b:.3f}, {errs}")
+
+
+# ------------------------------------------------- unbalance response (Jeffcott rotor)
+def jeffcott_whirl(shaft, disk, k_b, c_b, Omega):
+    """Closed-form synchronous whirl of a disk on a massless, simply supported Timoshenko
+    shaft in two equal bearings (radial k_b [N/m], damping c_b [N s/m]) at spin Omega
+    [rad/s]: complex amplitudes (Z [m] of v + i w, Psi [rad] of theta_z - i theta_y) of
+    the disk's centre and tilt, v + i w = Z exp(i Omega t), the unbalance force
+    m e Omega^2 exp(i Omega t) along +y at t = 0.
+
+    Flexibility at the disk (station a, b = L - a; force and the moment conjugate to the
+    section's slope), by the unit-load method: bending
+    [[a^2 b^2, a b (b - a)], [a b (b - a), a^2 - a b + b^2]] / (3 E I L), shear
+    [[a b / L, 0], [0, 1 / L]] / (kappa G A) (Cowper's kappa, docs/validation.md "Beams and
+    shafts"), and the bearings' rigid-body motion [[a^2 + b^2, a - b], [a - b, 2]] /
+    (k L^2) with k = k_b + i Omega c_b. In forward synchronous whirl the disk's equations
+    Id theta_y'' + Ip Omega theta_z' = M_y, Id theta_z'' - Ip Omega theta_y' = M_z become
+    -(Id - Ip) Omega^2 Psi = M (docs/validation.md "Rotors": the gyroscopic effect), so
+        (F^-1 - Omega^2 diag(m, Id - Ip)) [Z, Psi] = [m e Omega^2, 0].
+    At mid-span (a = b) the tilt drops out and this is the Jeffcott rotor of
+    docs/validation.md, r = m e Omega^2 / |k_s - m Omega^2| with k_s the shaft and bearings
+    in series."""
+    E, nu, d, L = shaft.youngs_modulus_Pa, shaft.poisson_ratio, shaft.diameter_m, shaft.length_m
+    G = E / (2 * (1 + nu))
+    A, I = section(d)
+    kappa = 6 * (1 + nu) / (7 + 6 * nu)
+    a = disk.position_m
+    b = L - a
+    bending = np.array([[a * a * b * b, a * b * (b - a)],
+                        [a * b * (b - a), a * a - a * b + b * b]]) / (3 * E * I * L)
+    shear = np.array([[a * b / L, 0.0], [0.0, 1.0 / L]]) / (kappa * G * A)
+    bearings = np.array([[a * a + b * b, a - b], [a - b, 2.0]]) / ((k_b + 1j * Omega * c_b) * L * L)
+    D = np.linalg.inv(bending + shear + bearings) \
+        - Omega ** 2 * np.diag([disk.mass_kg, disk.Id_kg_m2 - disk.Ip_kg_m2])
+    Z, Psi = np.linalg.solve(D, [disk.unbalance_kg_m * Omega ** 2, 0.0])
+    return Z, Psi
+
+
+@pytest.mark.parametrize("position, Omega", [(0.3, 500.0), (0.3, 150.0), (0.15, 300.0)],
+                         ids=["mid-span-500", "mid-span-150", "off-centre-300"])
+def test_jeffcott_scene_unbalance_whirl_matches_the_closed_form(position, Omega):
+    """The built-in `jeffcott` scene (10 kg disk, unbalance 1e-4 kg m, on a 0.6 m x 20 mm
+    steel Timoshenko shaft with gyroscopic terms, bearings 1e8 N/m and 200 N s/m) in the
+    massless-shaft limit (density 0, rigid in torsion: the speed is constant anyway), so
+    that jeffcott_whirl's closed form is exact for the model. Cases: the scene's disk at
+    mid-span and its 500 rad/s (above the critical speed, 190 rad/s: the whirl is
+    11.67 um against the unbalance, phase -180 deg); the same at 150 rad/s (16.91 um in
+    phase: there a 1 % stiffness error moves the whirl 2.6 %); the disk moved to 0.15 m at
+    300 rad/s (40.19 um, tilted 1.7e-4 rad: the gyroscopic term changes the whirl by 28 %).
+
+    The disk starts on the closed-form orbit (its centre and tilt, their speeds; the
+    massless DOFs where the model's dynamic stiffness puts them for that motion, a
+    consistent start, not the reference) and runs 0.1 s at the scene's dt = 0.1 ms. If the
+    closed form were not the model's steady whirl, the difference would start a free whirl
+    of its size. Tolerance: |v + i w - Z exp(i Omega t)| < 1 % of |Z| at every step (so
+    amplitude within 1 % and phase within 0.01 rad throughout), and the same for the tilt
+    off centre. Measured: 0.12 %, 0.013 %, 0.12 % (Newmark's O(dt^2) error: 0.03 % at
+    half the step), tilt 0.12 %."""
+    from coupling.build import build_rotor
+    from coupling.scene import load_scene
+    from rotor.integrators import NewmarkStepper, integrate
+
+    scene = load_scene("jeffcott")
+    shaft = dataclasses.replace(scene.shafts[0], density_kg_per_m3=0.0, torsion_elements=0,
+                                initial_speed_rad_per_s=Omega)
+    disk = dataclasses.replace(scene.disks[0], position_m=position)
+    scene = dataclasses.replace(scene, shafts=(shaft,), disks=(disk,))
+    left, right = scene.bearings
+    assert left.radial_stiffness_N_per_m == right.radial_stiffness_N_per_m
+    assert left.radial_damping_N_s_per_m == right.radial_damping_N_s_per_m
+    Z, Psi = jeffcott_whirl(shaft, disk, left.radial_stiffness_N_per_m,
+                            left.radial_damping_N_s_per_m, Omega)
+    model = build_rotor(scene)
+    lay = model.layout
+    rv, rw = (lay.translation_row("shaft", position, e) for e in ((0, 1, 0), (0, 0, 1)))
+    ty, tz = (lay.rotation_row("shaft", position, e) for e in ((0, 1, 0), (0, 0, 1)))
+    # Phasors X of each disk DOF, DOF = Re(X exp(i Omega t)): v + i w = Z e^{i Omega t}
+    # gives w = Re(-i Z e^{i Omega t}); theta_z - i theta_y = Psi e^{i Omega t} likewise.
+    disk_dofs = {int(np.flatnonzero(r)[0]): x
+                 for r, x in ((rv, Z), (rw, -1j * Z), (tz, Psi), (ty, 1j * Psi))}
+    gyro = sum(e.G for e in model.nonlinear if isinstance(e, Gyroscopic))
+    dynamic = model.K + 1j * Omega * (model.C + Omega * gyro) - Omega ** 2 * model.M
+    lateral = [i for i, name in enumerate(lay.names)
+               if name.rsplit(".", 1)[1] in LATERAL and i not in disk_dofs]
+    X = np.zeros(lay.n, complex)
+    X[list(disk_dofs)] = list(disk_dofs.values())
+    X[lateral] = -np.linalg.solve(dynamic[np.ix_(lateral, lateral)],
+                                  dynamic[np.ix_(lateral, list(disk_dofs))] @ X[list(disk_dofs)])
+    assert not model.M[np.ix_(lateral, lateral)].any()          # massless, as claimed
+    q0, v0 = model.initial_state()
+    q0, v0 = q0 + X.real, v0 + (1j * Omega * X).real
+    t, z, psi = [], [], []
+
+    def record(s, info):
+        t.append(s.t)
+        z.append(rv @ s.q + 1j * (rw @ s.q))
+        psi.append(tz @ s.q - 1j * (ty @ s.q))
+
+    stats = integrate(model, NewmarkStepper(model, rtol=1e-10), 0.1, scene.solver.dt_s,
+                      q0, v0, on_step=record)
+    assert stats.status == "ok"
+    rotating = np.exp(1j * Omega * np.array(t))
+    err = np.abs(np.array(z) - Z * rotating).max() / abs(Z)
+    fit = np.mean(np.array(z) / rotating)
+    print(f"\n|Z| = {abs(Z) * 1e6:.4g} um at {np.degrees(np.angle(Z)):.4g} deg: largest "
+          f"departure {err:.2g} of |Z|; mean amplitude ratio {abs(fit / Z):.6f}, phase "
+          f"{np.degrees(np.angle(fit / Z)):.2g} deg")
+    assert err < 0.01, err
+    if abs(Psi) > 0:
+        tilt_err = np.abs(np.array(psi) - Psi * rotating).max() / abs(Psi)
+        print(f"|Psi| = {abs(Psi):.4g} rad: largest departure {tilt_err:.2g} of |Psi|")
+        assert tilt_err < 0.01, tilt_err
 
 
 # ------------------------------------------------------------------- frame invariance
