@@ -1,5 +1,5 @@
 """Housing modes through the whole CAD -> gmsh -> dolfinx -> SLEPc pipeline, against
-published and closed-form references (shared/reference/validation.md unless a docstring says
+published and closed-form references (docs/validation.md unless a docstring says
 otherwise). Each test names its reference and its tolerance.
 
 The plate and bar geometries are gmsh .geo scripts written by the tests (so they also go
@@ -28,6 +28,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 STEEL = Material("*", 200e9, 0.3, 8000.0)          # the NAFEMS plates' material
 GRINDER_H = 0.010                                  # coarse test mesh of the grinder [m]
+# Measured on that mesh (gmsh 4.8.4, dolfinx 0.5.2): cells and DOF, modes 7-14 [Hz].
+GRINDER_MESH = (10235, 61017)
+GRINDER_MODES_7_14_HZ = (732.897, 740.651, 981.004, 982.395, 1593.59, 1651.16, 1691.85,
+                         1697.57)
 
 
 def write(path: Path, text: str) -> Path:
@@ -157,7 +161,7 @@ def bar_request(geo, h, **kw):
 
 def test_cantilever_bar_bending_matches_euler_bernoulli(tmp_path):
     """Solid cantilever, 0.5 m x 10 mm x 5 mm (L/b = 50), clamped face at x = 0, against
-    Euler-Bernoulli clamped-free beta_n L (validation.md): the first five bending modes
+    Euler-Bernoulli clamped-free beta_n L (docs/validation.md): the first five bending modes
     (1st-3rd in z, 1st-2nd in y) within 1 % at h = 2.5 mm.
 
     Mesh convergence at h = 10, 5, 2.5 mm: the P2 frequencies fall with h (upper bounds),
@@ -293,14 +297,19 @@ def test_grinder_step_is_deterministic_and_names_its_parts(grinder_step, tmp_pat
 
 
 def test_grinder_housing_free_free_modes(grinder_modes):
-    """The grinder housing from its STEP file, free-free, h = 10 mm (fenicsx.md):
+    """The grinder housing from its STEP file, free-free, h = 10 mm (docs/fenicsx.md):
     - six rigid-body modes near zero, whose effective masses sum to the total mass within
       0.1 % in x, y and z;
     - the total mass is the integral of rho plus the 0.35 kg stator (to 1e-12), and the
       integral of rho is the parts' CAD volumes times their densities within 1 % (the
       mesh's chords cut the curved surfaces);
-    - the elastic frequencies are positive and sorted; the first lies between 600 and
-      900 Hz (prototype: 725 Hz at h = 6 mm, 723 Hz at 4 mm)."""
+    - the elastic frequencies are positive and sorted, and modes 7-14 are the figures
+      measured on this mesh (README: h = 10 mm, gmsh 4.8.4, dolfinx 0.5.2, 10235 P2
+      tetrahedra, 61017 DOF): 732.897, 740.651, 981.004, 982.395, 1593.59, 1651.16,
+      1691.85, 1697.57 Hz, within 1e-4 relative (repeated runs, in the same process and
+      in another one, gave identical frequencies; the margin is for other CPUs' BLAS and
+      MUMPS round-off; it catches a 1 % change). A different mesh (another gmsh) fails
+      on its cell count first: measure again then, do not widen the tolerance."""
     data, report = grinder_modes
     json.dumps(report)                                  # the report is plain data
     rb = report["rigid_body"]
@@ -317,7 +326,10 @@ def test_grinder_housing_free_free_modes(grinder_modes):
     raw = np.abs(report["eigen"]["frequencies_hz_raw"][:6])
     assert np.all(raw < 0.01 * f[6])
     assert np.all(f[6:] > 0) and np.all(np.diff(f[6:]) >= 0)
-    assert 600 < f[6] < 900
+    assert (report["n_cells"], report["n_dofs"]) == GRINDER_MESH, (
+        f"the h = 10 mm mesh is not the measured one ({report['n_cells']} cells, "
+        f"{report['n_dofs']} DOF, gmsh {data.provenance['gmsh_version']}): measure again")
+    np.testing.assert_allclose(f[6:14], GRINDER_MODES_7_14_HZ, rtol=1e-4)
     assert report["eigen"]["residual_max"] < 1e-6
     np.testing.assert_allclose(data.modal_masses_kg, 1.0, rtol=1e-10)
     assert data.mode_shapes.shape == (20, len(data.points), 3)
@@ -552,7 +564,7 @@ def test_stator_row_turns_with_a_rigid_rotation_of_the_housing(grinder_modes):
 
 
 def test_coupled_grinder_keeps_its_energy_balance(grinder_modes):
-    """Reference: the energy balance T + V - W = E0 (numerics.md, "Energy audit"), with the
+    """Reference: the energy balance T + V - W = E0 (docs/numerics.md, "Energy audit"), with the
     housing's modal energy and its residual-flexibility springs in T + V and the motor
     reaction's work in W. The grinder scene on these modes (10 mm mesh, 20 modes, residual
     flexibility, motor reaction, suspension), 60 ms from switch-on through the first

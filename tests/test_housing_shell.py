@@ -1,10 +1,10 @@
 """The shell formulation (housing/shell.py) through the whole CAD -> gmsh -> dolfinx -> SLEPc
-pipeline, against published, closed-form and independent references (validation.md unless a
+pipeline, against published, closed-form and independent references (docs/validation.md unless a
 docstring says otherwise). Each test names its reference and its tolerance.
 
 The plates, the cylinder and the box beam are gmsh .geo scripts written by the tests (the
 cylinder also as BREP and STEP); the grinder housing is the built-in mid-surface STEP of
-meshes/. NAFEMS values are in validation.md; the Rayleigh-Ritz references below are
+meshes/. NAFEMS values are in docs/validation.md; the Rayleigh-Ritz references below are
 computed here, by a converged Legendre-polynomial Ritz method for the Kirchhoff plate (an
 upper bound of its frequencies).
 """
@@ -30,7 +30,7 @@ from meshes import grinder_housing as grinder
 REPO = Path(__file__).resolve().parents[1]
 HERE = Path(__file__).resolve().parent
 
-# the NAFEMS plates: 10 m x 10 m x 0.05 m steel (validation.md)
+# the NAFEMS plates: 10 m x 10 m x 0.05 m steel (docs/validation.md)
 A, T = 10.0, 0.05
 E, NU, RHO = 200e9, 0.3, 8000.0
 PLATE = Material("*", E, NU, RHO, T)
@@ -39,6 +39,10 @@ FV16 = np.array([0.421, 1.029, 2.582, 3.306, 3.753, 6.555])
 SS = np.array([2.377, 5.942, 5.942, 9.507, 11.884, 11.884])
 PLATE_H = (1.0, 0.5, 0.25)                 # mesh sizes of the convergence studies [m]
 GRINDER_SHELL_H = 0.008                    # coarse test mesh of the grinder mid-surface [m]
+# Measured on that mesh (gmsh 4.8.4, dolfinx 0.5.2): cells and DOF, modes 7-14 [Hz].
+GRINDER_SHELL_MESH = (5352, 56319)
+GRINDER_SHELL_MODES_7_14_HZ = (710.780, 723.512, 921.467, 921.937, 1530.15, 1531.60,
+                               1562.14, 1632.43)
 
 
 def write(path: Path, text: str) -> Path:
@@ -123,7 +127,7 @@ def plate_runs(tmp_path, n_modes, **kw):
 
 # ----------------------------------------------------------------------------- NAFEMS plates
 def test_fv12_free_square_plate(tmp_path):
-    """NAFEMS FV12, the free thin square plate (validation.md), free-free: six rigid-body
+    """NAFEMS FV12, the free thin square plate (docs/validation.md), free-free: six rigid-body
     modes, then 1.622, 2.360, 2.922, 4.233 (x2), 7.416 (x2) Hz. Meshes h = 1, 0.5, 0.25 m.
 
     - Modes 1-3 and 6-7: within 1 % of NAFEMS at every mesh (at h = 0.25 m: -0.08 ..
@@ -171,7 +175,7 @@ def test_fv12_free_square_plate(tmp_path):
 
 def test_fv16_cantilevered_square_plate(tmp_path):
     """NAFEMS FV16, the thin square plate clamped along x = 0 (displacements and rotations):
-    0.421, 1.029, 2.582, 3.306, 3.753, 6.555 Hz (validation.md), within 1 % at h = 0.5 m and
+    0.421, 1.029, 2.582, 3.306, 3.753, 6.555 Hz (docs/validation.md), within 1 % at h = 0.5 m and
     h = 0.25 m (h = 1 m is too coarse: up to 4 % high). Mesh convergence: the change
     between successive meshes shrinks for every mode, and at h = 0.25 m every mode is
     within 0.3 % of the converged Rayleigh-Ritz Kirchhoff plate computed here.
@@ -197,7 +201,7 @@ def test_fv16_cantilevered_square_plate(tmp_path):
 
 
 def test_simply_supported_square_plate(tmp_path):
-    """The simply supported thin square plate (validation.md): w = 0 on the four edges, the
+    """The simply supported thin square plate (docs/validation.md): w = 0 on the four edges, the
     rotations free (a Support of z only). Three in-plane rigid-body modes, then 2.377,
     5.942 (x2), 9.507, 11.884 (x2) Hz, the closed form f = pi (m^2 + n^2) / (2 a^2)
     sqrt(D / rho h), which is checked against the listed values to 1e-3. Meshes h = 1, 0.5,
@@ -483,9 +487,13 @@ def test_grinder_housing_as_shell(grinder_shell_modes):
       effective masses sum to the total mass within 0.1 % in x, y and z;
     - the total mass is the integral of rho h plus the stator (1e-12), and that integral is
       rho t times the CAD faces' areas within 1 % (the mesh's chords cut the cylinders);
-    - the elastic frequencies are positive and sorted, the first between 500 and 900 Hz
-      (the solid model's first is 725 Hz; the shell's bosses have the wall's thickness);
-      residuals < 1e-6; modes mass-normalised;
+    - the elastic frequencies are positive and sorted, and modes 7-14 are the figures
+      measured on this mesh (h = 8 mm, gmsh 4.8.4, dolfinx 0.5.2, 5352 triangles, 56319
+      DOF): 710.780, 723.512, 921.467, 921.937, 1530.15, 1531.60, 1562.14, 1632.43 Hz,
+      within 1e-4 relative (repeated runs, in the same process and in another one, gave
+      identical frequencies; the margin is for other CPUs' round-off; it catches a 1 %
+      change). A different mesh fails on its cell count first: measure again then, do
+      not widen the tolerance; residuals < 1e-6; modes mass-normalised;
     - the modes file's mesh is the triangles (cell_type 'triangle', (C, 3) cells) with
       displacement mode shapes at its points."""
     data, report = grinder_shell_modes
@@ -499,7 +507,10 @@ def test_grinder_housing_as_shell(grinder_shell_modes):
     assert np.all(f[:6] == 0.0)
     assert np.all(np.abs(report["eigen"]["frequencies_hz_raw"][:6]) < 0.01 * f[6])
     assert np.all(f[6:] > 0) and np.all(np.diff(f[6:]) >= 0)
-    assert 500 < f[6] < 900
+    assert (report["n_cells"], report["n_dofs"]) == GRINDER_SHELL_MESH, (
+        f"the h = 8 mm shell mesh is not the measured one ({report['n_cells']} cells, "
+        f"{report['n_dofs']} DOF, gmsh {data.provenance['gmsh_version']}): measure again")
+    np.testing.assert_allclose(f[6:14], GRINDER_SHELL_MODES_7_14_HZ, rtol=1e-4)
     assert report["eigen"]["residual_max"] < 1e-6
     np.testing.assert_allclose(data.modal_masses_kg, 1.0, rtol=1e-10)
     assert data.cell_type == "triangle" and data.cells.shape[1] == 3
