@@ -610,7 +610,8 @@ def test_grinder_shell_modes_file_and_paraview(grinder_shell_modes, tmp_path):
 
     for tool in ("pvbatch", "xvfb-run"):
         if shutil.which(tool) is None:
-            pytest.fail(f"{tool} is missing: ./gears test installs ParaView and xvfb")
+            pytest.fail(f"{tool} is missing: ./gears test installs ParaView and xvfb "
+                        "(Debian: apt-get install paraview python3-paraview xvfb xauth)")
     data, _ = grinder_shell_modes
     path = tmp_path / "shell_modes.h5"
     write_modes(path, data)

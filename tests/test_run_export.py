@@ -321,7 +321,8 @@ def test_run_housing_opens_in_paraview_and_warps_at_the_last_frame(housed, tmp_p
     the superposition (1e-6), and warping by it renders a picture."""
     for tool in ("pvbatch", "xvfb-run"):
         if shutil.which(tool) is None:
-            pytest.skip(f"{tool} is missing: ./gears test installs ParaView and xvfb")
+            pytest.fail(f"{tool} is missing: ./gears test installs ParaView and xvfb "
+                        "(Debian: apt-get install paraview python3-paraview xvfb xauth)")
     _, modes, result = housed
     export_run(result, modes, tmp_path, 2e-3)
     png = tmp_path / "last.png"

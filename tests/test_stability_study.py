@@ -118,7 +118,7 @@ def _rattle(dt=None, t_end=None):
 
 
 def test_undamped_rattle_energy_residual_is_bounded_and_second_order():
-    """numerics.md: undamped contact under average acceleration keeps the energy residual
+    """docs/numerics.md: undamped contact under average acceleration keeps the energy residual
     bounded and O(dt^2). Why: within one contact regime the scheme conserves energy
     exactly (linear forces); at a switch inside a step, its trapezoidal work on the kinked
     force is off by k |x0| x1 / 2 <= k (V dt)^2 / 8 (x0, x1 the penetrations at the step's
@@ -190,16 +190,19 @@ def test_engineered_failures_are_classified(tmp_path):
     """A NaN energy with finite states is stopped by the engine's audit ("non-finite
     energy at t = ..."), failed-clearly; a NaN force is caught by Newmark's residual check and halvings and
     ends as failed-clearly, saying when; an unexpected exception is 'exception' with its
-    type; a run slower than the guard is ended and reported as 'timeout'."""
+    type; a run slower than the guard (2 s here; the sleepy element would take minutes)
+    is ended: its worker process is gone when the study returns, and its row, the progress
+    line and stability.md say 'timeout' and that the guard ended it, with no made-up
+    figures (no steps, no energy residual)."""
+    import multiprocessing
+
     cases = [_with_element("nan-energy", lambda row: _LateNaN(row, force=False)),
              _with_element("nan-force", lambda row: _LateNaN(row, force=True)),
              st.Case("builder-bug", "test-only", _raises),
              _with_element("sleepy", lambda row: _Sleepy())]
     lines = []
-    wall = time.perf_counter()
     st.run_stability(tmp_path, schemes=["newmark"], quick=True, say=lines.append,
                      cases=cases, timeout_s=2.0, workers=2)
-    wall = time.perf_counter() - wall
     with open(tmp_path / "stability.csv", newline="") as f:
         rows = {r["case"]: r for r in csv.DictReader(f)}
     print("\n".join(lines))
@@ -209,10 +212,16 @@ def test_engineered_failures_are_classified(tmp_path):
     assert "non-finite" in rows["nan-force"]["message"] and "t = " in rows["nan-force"]["message"]
     assert rows["builder-bug"]["outcome"] == "exception"
     assert "ValueError: a bug in a case builder" in rows["builder-bug"]["message"]
-    assert rows["sleepy"]["outcome"] == "timeout"
-    assert wall < 20.0
+    sleepy = rows["sleepy"]
+    assert sleepy["outcome"] == "timeout"
+    assert "no result after 2 s of wall time: the run was ended" in sleepy["message"]
+    assert sleepy["steps"] == "" and sleepy["energy_residual"] == ""
+    assert multiprocessing.active_children() == []         # no worker left running
+    said = next(line for line in lines if line.startswith("sleepy"))
+    assert "timeout" in said and "the run was ended" in said
     md = (tmp_path / "stability.md").read_text()
-    assert "2 defects" in md and "2 failed clearly" in md
+    assert "2 defects (1 exception, 1 timeout)" in md and "2 failed clearly" in md
+    assert "ended after 2 s" in md
 
 
 def test_a_nan_energy_stops_the_run_clearly():
