@@ -7,8 +7,8 @@ over 20 ms. What `./gears demo` runs is different: FEM modes of the built-in gri
 static corrections), the motor reaction on the stator's rotation row, for 2 s. Here the
 same kind of housing goes through the project's own pipeline (coupling.run.housing_modes:
 the built-in CAD -> gmsh -> dolfinx -> SLEPc -> ModesData), on a coarse mesh (h = 10 mm,
-24 modes: six rigid-body modes on the scene's 20 Hz suspension and 18 elastic ones up to
-about 2.4 kHz), once per module, and the grinder start-up runs 0.2 s at the scene's
+24 modes: six rigid-body modes on the scene's 20 Hz suspension and 18 elastic ones, 733 Hz
+to 2.52 kHz), once per module, and the grinder start-up runs 0.2 s at the scene's
 dt = 10 us, through the switch-on transient and its first impacts on both flanks.
 
 Reference: the Python engine (the reference implementation, docs/numerics.md) on the same
@@ -22,6 +22,15 @@ scene and modes. Tolerances (those of tests/test_native.py, whose comparison is 
 - both: the summary's figures (coupling.results.summarize: peak and steady impact force,
   housing acceleration, |S| max, final speeds) within 1e-6 relative (six significant
   digits), the contact fraction and the impact counts exactly.
+
+Measured (this machine): native 5.9e-10 of the peak at worst (the pinion's acceleration at
+t = 198.2 ms, a step where the iteration counts differ: 4 of the 10,001 samples, the first
+at 180.6 ms), the figures within 6.5e-12; native-exact 4.5e-16 (the housing
+accelerations; everything else bit for bit), the figures within 2.2e-16. The fast mode's
+margin is small by nature: its round-off in the accelerations grows through the impacts
+(1e-10 of the peak at 74 ms, 3e-10 at 104 ms, before any iteration count differs) and
+reaches 6e-8 over the whole 2 s (tests/test_native.py), so 0.2 s is about the longest
+window over which 1e-9 holds.
 """
 from __future__ import annotations
 
@@ -42,6 +51,8 @@ MESH_SIZE_M = 0.010          # coarse test mesh of the grinder housing [m]
 N_MODES = 24                 # six rigid-body modes + 18 elastic ones
 T_END_S = 0.2                # grinder start-up from rest [s]
 FIGURE_RTOL = 1e-6           # six significant digits
+# README, the grinder housing's mesh convergence table, h = 10 mm
+README_H10_MODES_7_14_HZ = (732.9, 740.7, 981.0, 982.4, 1593.6, 1651.2, 1691.8, 1697.6)
 
 # summary.json's physical figures of a one-mesh housed run
 FIGURES = ("peak_impact_force_N", "steady_impact_force_N", "max_housing_accel_mps2",
@@ -79,10 +90,15 @@ def test_the_housing_is_what_the_synthetic_comparison_leaves_out(grinder_on_fem_
     every seat its own mode shapes (no two seats' rows proportional), a residual
     flexibility [m/N] coupled between the seats (off-diagonal 3x3 blocks larger than 1 %
     of the diagonal's largest entry) that gets static-correction DOFs, and the motor
-    reaction on the stator's rotation row (psi nonzero on the elastic modes too)."""
+    reaction on the stator's rotation row (psi nonzero on the elastic modes too). The
+    modes 7-14 are the README's for h = 10 mm (its mesh-convergence table) within its
+    0.1 Hz rounding."""
     scene, modes = grinder_on_fem_modes
     assert modes.n_modes == N_MODES and modes.n_rigid_modes == 6
     assert modes.provenance["mesh_size_m"] == MESH_SIZE_M
+    # these are the README's h = 10 mm modes 7-14 [Hz] (to its 0.1 Hz rounding)
+    np.testing.assert_allclose(modes.frequencies_hz[6:14], README_H10_MODES_7_14_HZ,
+                               rtol=0, atol=0.05 + 1e-9)
     phi = np.asarray(modes.phi_seats)[:, :, 6:].reshape(len(modes.seat_names), -1)
     unit = phi / np.linalg.norm(phi, axis=1, keepdims=True)
     cosines = np.abs(unit @ unit.T)[np.triu_indices(len(unit), 1)]

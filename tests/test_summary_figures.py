@@ -36,22 +36,27 @@
    The 2 s native run on it is bit for bit the run on the full file (checked when it was
    pinned: every signal and state array equal).
 
-   The rattle of the steady window is chaotic, which sets what this regression can hold
-   (measured on the full 6 mm file, native engine, 2 s; a relative change of the motor's
-   stall torque as the perturbation):
-   - 1e-9: every figure within 1e-9 (round-off does not move them: the Python engine gives
-     the same figures, README);
-   - 1e-7 .. 3e-4 (17 runs): peak 299.07 .. 299.30 N (+-0.04 %), contact fraction 0.6711
-     .. 0.6728 (+-0.2 %), iterations per step 2.38 .. 2.43 (+1.5 %), impacts 210 .. 218
-     forward and 216 .. 220 reverse (+-1.9 %): within 2 % of the README;
-   - but the steady force 189.3 .. 199.5 N (-3.5 % .. +1.7 %) and the housing
-     acceleration 447 .. 547 m/s^2 (-3.4 % .. +18 %): the largest of a chaotic window's
-     impacts, which a 1e-6 change of one parameter moves by 13 %.
-   So the first group is held to the README within 1-2 % as physics; the steady force and
-   the housing acceleration (and the steady window's counts) are held to 2 % on this one
-   trajectory only, in their own test: a failure there after a change of the model's
-   arithmetic or parameters says that the README's figures are one trajectory's and must
-   be remeasured, not that the physics is wrong.
+   The rattle of the steady window is chaotic, which sets what this regression can hold.
+   Measured on the full 6 mm file, 2 s, native engine unless said:
+   - round-off does not move the figures: the Python engine gives them within 5e-9 (2 s),
+     modes computed afresh (mode shapes in float64 rather than the file's
+     float32: the stator's row differs by 1.7e-9) within 1e-9, a 1e-9 relative change of
+     the stall torque within 1e-9;
+   - a relative change of 1e-7 .. 1e-3 of one parameter (the stall torque at 16 values; the
+     fan coefficient, the modal damping, the mode shapes, the contact stiffness once
+     each) moves the peak force within 299.07 .. 299.30 N (+-0.04 %), |S| max within
+     0.96874 .. 0.96886 mm, the contact fraction within 0.6711 .. 0.6728 (+-0.2 %), the
+     iterations per step within 2.38 .. 2.43 (-0.7 % .. +1.5 %) and the impacts within
+     210 .. 218 forward, 216 .. 220 reverse (+-1.9 %): within 2 % of the README's figures;
+   - but the steady force 189.3 .. 199.5 N (-3.5 % .. +1.7 %), the housing acceleration
+     447 .. 547 m/s^2 (-3.3 % .. +18 %: a 1e-6 change of the stall torque alone gives
+     523), the energy residual 3.23e-4 .. 4.01e-4 (-9 % .. +13 %) and the last 0.5 s's
+     impacts 51 .. 56 forward, 55 .. 61 reverse: extremes and counts of a chaotic
+     window.
+   So the first group is held to the README within 1-2 % as physics; the second is held to
+   2 % (the counts within one) on this one trajectory only, in its own test: a failure
+   there after a change of the model's parameters or arithmetic says that the README's
+   figures are one trajectory's and must be remeasured, not that the physics is wrong.
 """
 from __future__ import annotations
 
@@ -228,33 +233,34 @@ def test_pinned_modes_match_the_builtin_scenes_request(tmp_path):
 # README, "The grinder start-up beside the paper" (h = 6 mm, 30 modes, native, 2 s)
 README_DEMO = {"peak_impact_force_N": 299.0, "contact_time_fraction": 0.67,
                "mean_iterations_per_step": 2.40, "max_abs_S_m": 0.97e-3,
-               "forward_impacts": 214, "reverse_impacts": 216, "energy_residual": 3.6e-4}
+               "forward_impacts": 214, "reverse_impacts": 216}
 README_DEMO_CHAOTIC = {"steady_impact_force_N": 196.0, "max_housing_accel_mps2": 463.0,
-                       "steady_forward_impacts": 51, "steady_reverse_impacts": 58}
+                       "energy_residual": 3.6e-4, "steady_forward_impacts": 51,
+                       "steady_reverse_impacts": 58}
 
 
 def test_demo_figures_match_the_readme(grinder_demo):
     """The demo's figures that the chaotic rattle does not move (module docstring): peak
     impact force [N], contact fraction, iterations per step and |S| max [m] within 1 % of
-    the README's, the forward and reverse impact counts and the energy-balance residual
-    (of the energy scale; 3.6e-4, given to two digits) within 2 %; 200,000 steps."""
+    the README's, the forward and reverse impact counts within 2 %; 200,000 steps."""
     _, summary = grinder_demo
     assert summary["steps"] == 200_000
     for key in ("peak_impact_force_N", "contact_time_fraction", "mean_iterations_per_step",
                 "max_abs_S_m"):
         assert summary[key] == pytest.approx(README_DEMO[key], rel=0.01), key
-    for key in ("forward_impacts", "reverse_impacts", "energy_residual"):
+    for key in ("forward_impacts", "reverse_impacts"):
         assert summary[key] == pytest.approx(README_DEMO[key], rel=0.02), key
     print({k: (summary[k], v) for k, v in README_DEMO.items()})
 
 
-def test_demo_steady_window_figures_match_the_readme_on_this_trajectory(grinder_demo):
-    """The steady window's figures of the demo (module docstring: chaotic, moved by up to
-    -3.5 % .. +18 % by a 1e-6 .. 3e-4 change of one parameter) within 2 % of the README's
+def test_demo_chaotic_figures_match_the_readme_on_this_trajectory(grinder_demo):
+    """The demo's figures that the chaotic rattle moves (module docstring: by -9 % ..
+    +18 % under a 1e-7 .. 1e-3 change of one parameter) within 2 % of the README's
     on the pinned modes: steady impact force [N], lateral housing acceleration [m/s^2],
-    and the last 0.5 s's forward and reverse impacts within one."""
+    the energy-balance residual (of the energy scale; 3.6e-4, two digits), and the last
+    0.5 s's forward and reverse impacts within one."""
     _, summary = grinder_demo
-    for key in ("steady_impact_force_N", "max_housing_accel_mps2"):
+    for key in ("steady_impact_force_N", "max_housing_accel_mps2", "energy_residual"):
         assert summary[key] == pytest.approx(README_DEMO_CHAOTIC[key], rel=0.02), key
     for key in ("steady_forward_impacts", "steady_reverse_impacts"):
         assert abs(summary[key] - README_DEMO_CHAOTIC[key]) <= 1, key
