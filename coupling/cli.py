@@ -166,21 +166,61 @@ def _print_summary(summary, paper=False):
             _say(f"{k:32s} {text}{ref}")
 
 
+# `gears demo --quick`: the same job on a coarse housing mesh and a short start-up, with
+# every output of the full demo (a check, in CI, that the whole chain runs).
+QUICK_DEMO = {"mesh_size_m": 0.010, "n_modes": 20, "t_end_s": 0.2,
+              "zoom_window_s": (0.16, 0.2), "paraview_frame_interval_s": 1e-3}
+
+
+def quick_demo_scene(scene):
+    """The grinder scene cut to the quick demo's settings (QUICK_DEMO): a 10 mm housing
+    mesh with 20 modes (six rigid-body modes and 14 elastic, to about 2.3 kHz), 0.2 s of
+    the start-up (the first impacts and the rattle's onset), the zoomed plots and the
+    ParaView frames (every 1 ms) over its last 40 ms."""
+    from dataclasses import replace
+
+    q = QUICK_DEMO
+    return replace(scene,
+                   housing=replace(scene.housing, mesh_size_m=q["mesh_size_m"],
+                                   n_modes=q["n_modes"], f_max_Hz=None),
+                   solver=replace(scene.solver, t_end_s=q["t_end_s"]),
+                   output=replace(scene.output, zoom_window_s=q["zoom_window_s"],
+                                  paraview_window_s=None,
+                                  paraview_frame_interval_s=q["paraview_frame_interval_s"]))
+
+
 def cmd_demo(args) -> int:
     from .run import run_scene
     from .scene import load_scene
 
     t0 = time.perf_counter()
     scene = load_scene("grinder")
-    out = Path(args.output)
+    out = Path(args.output or ("results/demo-quick" if args.quick else "results/demo"))
     _say("gears demo: the grinder start-up of the paper: built-in housing CAD -> modes "
          "(cached) -> coupled rotor-housing start-up -> plots, summary, ParaView files")
+    if args.quick:
+        scene = quick_demo_scene(scene)
+        q = QUICK_DEMO
+        frames = int(round((q["zoom_window_s"][1] - q["zoom_window_s"][0])
+                           / q["paraview_frame_interval_s"])) + 1
+        _say(f"gears demo --quick: the quick form, a check that the whole chain runs, not "
+             f"the paper's figures: housing mesh {1e3 * q['mesh_size_m']:g} mm, "
+             f"{q['n_modes']} modes, {q['t_end_s']:g} s of the start-up, {frames} ParaView "
+             f"frames; `gears demo` runs the 2 s start-up")
     _say(describe_scene(scene))
+    from .housing_source import modes_request, stale_reason
+    from .run import modes_path
+
+    cached = modes_path(scene, out)
+    if (out.is_dir() and cached.is_file()
+            and stale_reason(cached, modes_request(scene, out)) is None):
+        _say(f"gears demo: housing modes from the cache {cached} (current: not recomputed)")
     run = run_scene(scene, out, progress=_progress(scene.solver.t_end_s), say=_say,
                     engine=args.engine or "auto")
     _say(f"\ngears demo: engine {run.summary['engine']}")
     _print_summary(run.summary, paper=True)
-    _say(f"\ngears demo: {time.perf_counter() - t0:.1f} s in all; files in {out}/:")
+    _say(f"\ngears demo{' --quick (the quick form)' if args.quick else ''}: "
+         f"{time.perf_counter() - t0:.1f} s in all; files in {out}/:")
     groups = (("summary and signals", lambda f: f.suffix in (".json", ".h5")
                and not f.name.startswith("run_")),
               ("plots", lambda f: f.suffix == ".png"),
@@ -491,6 +531,10 @@ def cmd_study(args) -> int:
 
     if args.what in ("accuracy", "stability"):
         return _study_numerics(args)
+    for option in ("schemes", "cases"):
+        if getattr(args, option) is not None:
+            raise GearsInputError(f"--{option}: for `gears study accuracy` and `stability`, "
+                                  f"not `{args.what}`")
     if len(args.scene) > 1:
         raise GearsInputError(f"gears study {args.what}: one scene, got {' '.join(args.scene)}")
     scene = load_scene(args.scene[0] if args.scene else "grinder")
@@ -548,28 +592,49 @@ def _study_contrast(scene, out, args) -> int:
     return 0
 
 
+def _chosen(text, known, option: str):
+    """--schemes / --cases: comma-separated names among ``known`` (None: all of them)."""
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in known]
+    if not names or unknown:
+        raise GearsInputError(f"{option}: expected comma-separated names among "
+                              f"{', '.join(known)}, got {text!r}")
+    return names
+
+
 def _study_numerics(args) -> int:
+    from rotor.integrators import SCHEMES
+
     out = Path(args.output or Path("results") / f"study-{args.what}")
+    schemes = _chosen(args.schemes, list(SCHEMES), "--schemes")
     if args.what == "accuracy":
         from .accuracy_study import problems, study, write_report
 
+        if args.cases is not None:
+            raise GearsInputError("--cases: for `gears study stability`; the accuracy study's "
+                                  "problems are given as arguments")
         known = [p.name for p in problems(quick=False)]
         unknown = [s for s in args.scene if s not in known]
         if unknown:
             raise GearsInputError(f"gears study accuracy: no problem {', '.join(unknown)} "
                                   f"(the ladder has {', '.join(known)})")
         _say(f"gears study accuracy: {', '.join(args.scene or known)}; output in {out}/")
-        result = study(quick=args.quick, repeats=1 if args.quick else args.repeats,
+        result = study(schemes=schemes, quick=args.quick,
+                       repeats=1 if args.quick else args.repeats,
                        only=args.scene or None, say=_say)
         files = write_report(result, out)
     else:
-        from .stability_study import run_stability
+        from .stability_study import CASES, run_stability
 
         if args.scene:
             raise GearsInputError("gears study stability: takes no scene (it runs its own "
-                                  "suite of cases)")
+                                  "suite of cases; --cases picks some)")
+        names = _chosen(args.cases, [c.name for c in CASES], "--cases")
+        cases = None if names is None else [c for c in CASES if c.name in names]
         _say(f"gears study stability: output in {out}/")
-        files = run_stability(out, quick=args.quick, say=_say)
+        files = run_stability(out, schemes=schemes, quick=args.quick, say=_say, cases=cases)
     _say(f"gears study {args.what}: wrote {', '.join(str(f) for f in files)}")
     return 0
 
@@ -646,9 +711,15 @@ def parser() -> argparse.ArgumentParser:
                        description="The main job: the grinder start-up of the paper, from its "
                                    "housing CAD through its modes to the coupled run, with "
                                    "plots, summary and a comparison with the paper.")
-    d.add_argument("-o", "--output", default="results/demo", help="output folder")
+    d.add_argument("-o", "--output",
+                   help="output folder (default results/demo, with --quick results/demo-quick)")
     d.add_argument("--engine", choices=["python", "native", "native-exact"],
                    help="time loop: the compiled kernel (default when it is built) or Python")
+    d.add_argument("--quick", action="store_true",
+                   help="the quick form, a check that everything runs (CI): housing mesh "
+                        "10 mm, 20 modes, 0.2 s of the start-up, zoomed plots and 41 ParaView "
+                        "frames over its last 40 ms; every output of the full demo; the "
+                        "modes are cached in the output folder and reused by the next call")
     d.set_defaults(func=cmd_demo)
 
     t = sub.add_parser("test", help="run the test suite",
@@ -802,6 +873,13 @@ def parser() -> argparse.ArgumentParser:
                          "grinder; default all)")
     st.add_argument("--quick", action="store_true",
                     help="accuracy, stability: the short versions the tests run")
+    st.add_argument("--schemes",
+                    help="accuracy, stability: the time-stepping schemes to run, "
+                         "comma-separated (default all: newmark, newmark-events, "
+                         "generalized-alpha, bathe)")
+    st.add_argument("--cases",
+                    help="stability: the cases to run, comma-separated (default all; their "
+                         "names head the rows of stability.md)")
     st.add_argument("--repeats", type=int, default=3,
                     help="accuracy: timed runs after the warm-up (the median is reported)")
     st.add_argument("-o", "--output", help="output folder (default results/study-WHAT-SCENE)")
