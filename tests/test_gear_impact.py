@@ -18,7 +18,7 @@ R_P, R_G = 0.007, 0.0175          # pitch radii of the grinder's pair (module 1 
 J_P, J_G = 6.9e-5, 1.98e-4        # armature side and spindle side [kg m^2]
 K_MESH = 680000.0                 # paper's contact spring [N/m]
 M_EFF = 1.0 / (R_P ** 2 / J_P + R_G ** 2 / J_G)
-OMEGA = math.sqrt(K_MESH / M_EFF)  # validation.md: sqrt(k (r_p^2/J_p + r_g^2/J_g))
+OMEGA = math.sqrt(K_MESH / M_EFF)  # docs/validation.md: sqrt(k (r_p^2/J_p + r_g^2/J_g))
 
 
 def torsional_pair(B0, zeta=0.0, speed_p=0.0, errors=(PitchError(), PitchError())):
@@ -53,7 +53,7 @@ def element_force(model, q, v=None):
 
 
 def test_linearised_mesh_frequency_matches_closed_form():
-    """validation.md: omega = sqrt(k (r_p^2/J_p + r_g^2/J_g)). The stiffness is the
+    """docs/validation.md: omega = sqrt(k (r_p^2/J_p + r_g^2/J_g)). The stiffness is the
     finite-difference Jacobian of the element's own forces in forward contact (B0 = 0),
     so the force law itself is checked; eigenvalue to 1e-6."""
     model = torsional_pair(B0=0.0)
@@ -103,7 +103,7 @@ def test_clearance_oscillator_converges_at_second_order_without_damping():
 
 def test_clearance_oscillator_with_contact_damping_converges_erratically():
     """Contact damping zeta = 0.1 makes the force jump at onset, and plain fixed-step
-    Newmark drops below second order, erratically (numerics.md): measured here, the error
+    Newmark drops below second order, erratically (docs/numerics.md): measured here, the error
     at dt = T/320 is larger than at T/160. It must still converge to the exact solution:
     least-squares slope over T/80..T/1280 above 0.8, finest error below 0.1% of B0, and at
     T/320 at least 5x the undamped error (the loss of order is real)."""
@@ -150,7 +150,7 @@ def test_contact_law_never_pulls_and_matches_the_no_pull_reference():
 
 
 def test_undamped_energy_error_is_bounded_and_second_order():
-    """numerics.md: undamped contact under average acceleration keeps the energy residual
+    """docs/numerics.md: undamped contact under average acceleration keeps the energy residual
     bounded and O(dt^2). The largest |residual| over 0.05 s (about 14 impacts) stays below
     1% of the energy, and halving dt cuts it by more than 3x (4x for second order)."""
     residuals = []
@@ -163,48 +163,138 @@ def test_undamped_energy_error_is_bounded_and_second_order():
     assert residuals[0] / residuals[1] > 3.0 and residuals[1] / residuals[2] > 3.0, residuals
 
 
-@pytest.mark.parametrize("flank, angle", [(0, 0.08), (1, -0.08)])
-def test_gear_forces_are_equal_and_opposite_with_moments_about_the_pitch_point(flank, angle):
-    """Newton's third law and statics, on the forward and the reverse flank: the nodal
-    forces on pinion and gear sum to zero, the gear's force is W_t m of that flank, and each
-    member's moment about its node is rho x F (to 1e-12 relative)."""
+# ----------------------------------------------------------- the bevel pair's tooth load
+# The grinder's bevel pair written out from docs/grinder.md (and the scene's frame comment),
+# not read from the element: the armature along +x with the pinion node at x = 0.150 m;
+# the spindle along -z from (0.1675, 0, 0.005) m with the gear node 0.012 m down it, its
+# pitch plane r_p below the armature axis; the axes meet at the cone apex x = 0.150 + r_g.
+BEVEL_K, BEVEL_B0, BEVEL_E = 680000.0, 0.29e-3, 50e-6      # [N/m], [m], pitch errors [m]
+BEVEL_R_P, BEVEL_R_G = 14 * 0.001 / 2, 35 * 0.001 / 2       # pitch radii, module 1 mm [m]
+BEVEL_GAMMA_P, BEVEL_GAMMA_G = math.atan(14 / 35), math.atan(35 / 14)   # pitch cones [rad]
+BEVEL_ALPHA = math.radians(20.0)                            # pressure angle [rad]
+X_AXIS, Z_AXIS = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+PINION_NODE = 0.150 * X_AXIS
+GEAR_NODE = np.array([0.150 + BEVEL_R_G, 0.0, -BEVEL_R_P])
+APEX = np.array([0.150 + BEVEL_R_G, 0.0, 0.0])
+AXIS_P, AXIS_G = X_AXIS, -Z_AXIS            # positive pinion rotation drives positive spindle
+
+
+def bevel_flank_normals():
+    """Pitch point P [m], the members' offsets rho = P - node [m], and the force on the
+    gear per unit tangential load W_t on the forward and the reverse flank (docs/grinder.md):
+    tangential +-t, radial tan(alpha) cos(gamma_g) towards the gear's axis and axial
+    tan(alpha) sin(gamma_g) along its axis away from the cone apex (the pinion gets the
+    opposite, whose radial and axial parts push it away too)."""
+    P = PINION_NODE - BEVEL_R_P * Z_AXIS          # the pinion's pitch circle facing the gear
+    rho_p, rho_g = P - PINION_NODE, P - GEAR_NODE
+    t = np.cross(AXIS_P, rho_p) / BEVEL_R_P      # where the pinion's pitch point moves
+    to_gear_axis = -rho_g / np.linalg.norm(rho_g)
+    away_from_apex = (GEAR_NODE - APEX) / np.linalg.norm(GEAR_NODE - APEX)
+    tan_a = math.tan(BEVEL_ALPHA)
+    separating = tan_a * (math.cos(BEVEL_GAMMA_G) * to_gear_axis
+                          + math.sin(BEVEL_GAMMA_G) * away_from_apex)
+    return P, rho_p, rho_g, t, (t + separating, -t + separating)
+
+
+def sawtooth(e, theta):
+    """Paper Eqs. 5-6: E = e theta / 2 pi on 0 <= theta < 2 pi [m]."""
+    return e * (theta % (2 * math.pi)) / (2 * math.pi)
+
+
+def set_member_motion(lay, q, shaft, s, u, rotation):
+    """Put a rigid motion of the member at station s into q: translation u [m] and small
+    rotation vector [rad], both global; every torsion node of the shaft gets the rotation
+    about its axis (a rigid twist), the beam node the rest, in the shaft's frame."""
+    frame = lay.shafts[shaft].frame
+    node = lay.beam_node(shaft, s)
+    local_u, local_r = frame @ u, frame @ rotation
+    for k in range(3):
+        q[lay.beam_dof(shaft, node, k)] = local_u[k]
+    q[lay.beam_dof(shaft, node, 3)] = local_r[1]
+    q[lay.beam_dof(shaft, node, 4)] = local_r[2]
+    q[lay.shaft_torsion_indices(shaft)] = local_r[0]
+
+
+def member_resultants(lay, f, shaft, s):
+    """Global force [N] and moment [N m] that the generalized force f puts on the member
+    at station s (virtual work through the shaft's frame)."""
+    frame = lay.shafts[shaft].frame
+    node = lay.beam_node(shaft, s)
+    F = sum(f[lay.beam_dof(shaft, node, k)] * frame[k] for k in range(3))
+    torque = sum(f[i] for i in lay.shaft_torsion_indices(shaft))
+    M = (torque * frame[0] + f[lay.beam_dof(shaft, node, 3)] * frame[1]
+         + f[lay.beam_dof(shaft, node, 4)] * frame[2])
+    return F, M
+
+
+# Motions of the two members (global, SI): micrometre translations and 1e-4 rad bending
+# rotations in every direction, so that each one enters the penetration.
+U_PINION = np.array([3e-6, -2e-6, 4e-6])
+U_GEAR = np.array([-1.5e-6, 2.5e-6, -3e-6])
+BEND_PINION = np.array([0.0, 2e-4, -1.5e-4])      # about y and z (the armature bends)
+BEND_GEAR = np.array([-1e-4, 2.5e-4, 0.0])        # about x and y (the spindle bends)
+
+
+@pytest.fixture(scope="module")
+def grinder_rigid_model():
     from coupling.build import build_rotor
     from coupling.scene import load_scene
 
-    model = build_rotor(load_scene("grinder-rigid"))
+    return build_rotor(load_scene("grinder-rigid"))
+
+
+@pytest.mark.parametrize("flank, theta_p, theta_g", [(0, 0.06, 0.002), (1, -0.06, -0.001)])
+def test_bevel_tooth_load_is_k_times_the_flank_penetration_from_the_geometry(
+        flank, theta_p, theta_g, grinder_rigid_model):
+    """Reference: the paper's Eqs. 4 and 7-9 with one normal per flank (docs/grinder.md),
+    written out here from the grinder's geometry alone (pitch radii 7 and 17.5 mm, pitch
+    cones atan(14/35) and atan(35/14), pressure angle 20 deg, the nodes' positions): the
+    penetration of a flank is the approach of the two members' pitch points along that
+    flank's force direction m (per unit tangential load, so it is measured on the pitch
+    circle like S), from the nodes' translations u and rotations theta (twist plus
+    bending: u + theta x rho), plus the pitch errors (sawtooth, e = 50 um each) minus B0:
+    d_f = (U_p - U_g).m_f + E_p - E_g - B0, d_r = (U_p - U_g).m_r - (E_p - E_g) - B0.
+    The element's tangential load W_t [N] must be k d of the loaded flank (k = 680 kN/m),
+    the other flank's zero; the force on the gear W_t m, on the pinion -W_t m, and the
+    moments about the nodes rho x F [N m]: all to 1e-9 relative (round-off of d, a
+    difference of ~1e-4 m quantities, is ~1e-12)."""
+    model = grinder_rigid_model
     gear = next(e for e in model.nonlinear if isinstance(e, GearImpact))
     lay = model.layout
+    P, rho_p, rho_g, t, normals = bevel_flank_normals()
+    rot_p, rot_g = theta_p * AXIS_P + BEND_PINION, theta_g * AXIS_G + BEND_GEAR
     q = np.zeros(model.n)
-    q[lay.torsion_dofs("armature", 0.150)[0]] = angle / 0.968
-    f_c, f_n = np.zeros(model.n), np.zeros(model.n)
-    assert gear.evaluate(0.0, q, np.zeros(model.n), f_c, f_n)[flank]
-    f = f_c + f_n
+    set_member_motion(lay, q, "armature", 0.150, U_PINION, rot_p)
+    set_member_motion(lay, q, "spindle", 0.012, U_GEAR, rot_g)
+    approach = (U_PINION + np.cross(rot_p, rho_p)) - (U_GEAR + np.cross(rot_g, rho_g))
+    E = sawtooth(BEVEL_E, theta_p) - sawtooth(BEVEL_E, theta_g)
+    d = (approach @ normals[0] + E - BEVEL_B0, approach @ normals[1] - E - BEVEL_B0)
+    assert d[flank] > 1e-5 and d[1 - flank] < 0.0, d          # the case is what it says
+    W_t = BEVEL_K * d[flank]
 
-    def resultant(shaft, s):
-        frame = lay.shafts[shaft].frame
-        node = lay.beam_node(shaft, s)
-        F = sum(f[lay.beam_dof(shaft, node, k)] * frame[k] for k in range(3))
-        torque = sum(f[i] for i in lay.shaft_torsion_indices(shaft))
-        M = (torque * frame[0] + f[lay.beam_dof(shaft, node, 3)] * frame[1]
-             + f[lay.beam_dof(shaft, node, 4)] * frame[2])
-        return F, M
-
-    F_p, M_p = resultant("armature", 0.150)
-    F_g, M_g = resultant("spindle", 0.012)
-    load = gear.contact_forces(q, np.zeros(model.n))[flank][0]
-    m = (gear.geo.m_forward, gear.geo.m_reverse)[flank]
-    scale = np.linalg.norm(F_g)
-    assert load > 0
-    assert np.linalg.norm(F_p + F_g) < 1e-12 * scale
-    np.testing.assert_allclose(F_g, load * m, rtol=1e-12, atol=1e-12 * scale)
-    np.testing.assert_allclose(M_p, np.cross(gear.geo.rho_p, F_p), atol=1e-12 * scale)
-    np.testing.assert_allclose(M_g, np.cross(gear.geo.rho_g, F_g), atol=1e-12 * scale)
+    loads = gear.contact_forces(q, np.zeros(model.n))
+    print(f"flank {flank}: penetration {d[flank] * 1e6:.4f} um, W_t = k d {W_t:.6f} N, "
+          f"element {loads[flank][0]:.6f} N")
+    assert loads[flank][0] == pytest.approx(W_t, rel=1e-9)
+    assert loads[1 - flank] == (0.0, 0.0)
+    f = element_force(model, q)
+    F_p, M_p = member_resultants(lay, f, "armature", 0.150)
+    F_g, M_g = member_resultants(lay, f, "spindle", 0.012)
+    scale = W_t * np.linalg.norm(normals[flank])
+    np.testing.assert_allclose(F_g, W_t * normals[flank], rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(F_p, -W_t * normals[flank], rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(M_g, np.cross(rho_g, F_g), rtol=0, atol=1e-9 * scale * BEVEL_R_G)
+    np.testing.assert_allclose(M_p, np.cross(rho_p, F_p), rtol=0, atol=1e-9 * scale * BEVEL_R_P)
 
 
-def test_paper_backlash_sensitivity_moves_backlash_but_not_the_load_direction():
-    """With the scene's n_B (paper Eq. 8, one vector for both flanks) Delta B = (U_p - U_g).n_B
-    exactly, while the tooth load still acts along the flank's m, so the bearings feel
-    W_t (the tangential part) as well."""
+def test_paper_backlash_sensitivity_sets_the_load_from_the_node_translations():
+    """Reference: the paper's Eqs. 4, 7 and 8 with its single sensitivity n_B, written out
+    here: S = r_p theta_p - r_g theta_g + E_p - E_g on the pitch circle (torsion only),
+    Delta B = (U_p - U_g).n_B from the nodes' translations (n_B = z, the pinion's side of
+    the mesh), d_f = S - B0 - Delta B; W_t = k d_f [N] to 1e-9, and the load still acts
+    along the flank's m of docs/grinder.md (the bearings feel W_t and its separating parts):
+    force on the pinion -W_t m_f to 1e-9. The members' bending rotations do not enter
+    Delta B here (Eq. 8 has the translations only): they are set too, to show it."""
     import dataclasses
 
     from coupling.build import build_rotor
@@ -215,22 +305,27 @@ def test_paper_backlash_sensitivity_moves_backlash_but_not_the_load_direction():
     model = build_rotor(dataclasses.replace(scene, gears=(g,)))
     gear = next(e for e in model.nonlinear if isinstance(e, GearImpact))
     lay = model.layout
-    node = lay.beam_node("armature", 0.150)
+    theta_p, theta_g = 0.06, 0.002
     q = np.zeros(model.n)
-    q[lay.beam_dof("armature", node, 2)] = 2e-6          # pinion up by 2 um (w = z)
+    set_member_motion(lay, q, "armature", 0.150, U_PINION, theta_p * AXIS_P + BEND_PINION)
+    set_member_motion(lay, q, "spindle", 0.012, U_GEAR, theta_g * AXIS_G + BEND_GEAR)
+    S = (BEVEL_R_P * theta_p - BEVEL_R_G * theta_g
+         + sawtooth(BEVEL_E, theta_p) - sawtooth(BEVEL_E, theta_g))
+    delta_B = (U_PINION - U_GEAR) @ Z_AXIS
     sig = gear.signals(0.0, q, q * 0, q * 0)
-    assert sig["bevel_backlash_forward_m"] - gear.B0 == pytest.approx(2e-6, rel=1e-12)
-    assert sig["bevel_backlash_reverse_m"] - gear.B0 == pytest.approx(2e-6, rel=1e-12)
-    q[lay.torsion_dofs("armature", 0.150)[0]] = 0.08
-    f = element_force(model, q)
-    frame = lay.shafts["armature"].frame
-    F_p = sum(f[lay.beam_dof("armature", node, k)] * frame[k] for k in range(3))
-    load = gear.contact_forces(q, q * 0)[0][0]
-    np.testing.assert_allclose(F_p, -load * gear.geo.m_forward, rtol=1e-12)
+    assert sig["bevel_S_m"] == pytest.approx(S, rel=1e-12)
+    assert sig["bevel_backlash_forward_m"] == pytest.approx(BEVEL_B0 + delta_B, rel=1e-12)
+    assert sig["bevel_backlash_reverse_m"] == pytest.approx(BEVEL_B0 + delta_B, rel=1e-12)
+    W_t = BEVEL_K * (S - BEVEL_B0 - delta_B)
+    assert W_t > 10.0
+    assert gear.contact_forces(q, q * 0)[0][0] == pytest.approx(W_t, rel=1e-9)
+    F_p, _ = member_resultants(lay, element_force(model, q), "armature", 0.150)
+    m_f = bevel_flank_normals()[4][0]
+    np.testing.assert_allclose(F_p, -W_t * m_f, rtol=0, atol=1e-9 * W_t)
 
 
 def test_bevel_flank_directions_follow_the_pitch_cones():
-    """grinder.md: on each member the tooth force splits into W_t, a radial part
+    """docs/grinder.md: on each member the tooth force splits into W_t, a radial part
     W_t tan(alpha) cos(gamma) and an axial part W_t tan(alpha) sin(gamma); the separating
     parts are the same on both flanks. Pitch cone angles atan(14/35) = 21.80 deg."""
     from coupling.build import build_rotor
