@@ -113,7 +113,7 @@ def test_damped_clearance_oscillator_regains_second_order_with_events():
     (test_gear_impact measured 1.06e-2, 5.3e-3, 1.04e-2, 3.3e-3, 5.7e-4 of B0 at
     T/80..T/1280). With the switches located, the least-squares slope of max|S - S_exact|
     over T/80..T/1280 must be >= 1.8 (measured 2.00), and at every dt of the plain ladder
-    the error at least 10x smaller (measured 19x at T/80 - numerics.md's prototype had
+    the error at least 10x smaller (measured 19x at T/80 - docs/numerics.md's prototype had
     ~100x at its coarsest step; what is left here is Newmark's own period error inside the
     contacts - and ~300x at T/320, where plain Newmark is unlucky)."""
     dts = [T_CONTACT / n for n in (80, 160, 320, 640, 1280)]
@@ -163,40 +163,79 @@ def test_undamped_clearance_oscillator_with_events_is_second_order_and_keeps_ene
     assert p_stats.energy_residual > 1e3 * 1e-11      # the contrast is real
 
 
-def test_damped_clearance_energy_balance_booked_piece_by_piece():
-    """Reference: the discrete energy balance of average acceleration (exact for a linear
-    regime). One trapezoid over the whole step is off by O(jump x dt) across a damped
-    onset inside the step (with events it was *worse* than plain Newmark's, 2.4e-3 against
-    1.3e-4 at T/80, before base.EnergyAudit took the stepper's own booking). The stepper's
-    ``step_work`` books the work piece by piece; base.integrate's audit now uses it, so
-    the run's energy residual equals E - E0 - W booked here (to 1e-9 relative) and is no
-    larger than plain Newmark's own residual (measured 6.9e-5, 2.7e-5 at T/80, T/160). What is
-    left is bookkeeping, not dynamics: a clamped flank that opens with d > 0 keeps
-    k d^2 / 2 in the potential and books k d in f_c and -k d in f_n until d = 0, a kink
-    that is no switch (the net force is zero on both sides)."""
-    results = []
+@pytest.fixture(scope="module")
+def damped_clearance_energy():
+    """The damped clearance oscillator (zeta = 0.1) at T/80 and T/160, events located:
+    per dt, the step times, S [m], the mechanical energy E [J] and the booked work W [J]
+    (the stepper's ``step_work`` summed), and plain Newmark's E at the same dt."""
+    out = {}
+    t_end = 6 * (T_CONTACT + 2 * B0 / V0)
     for n in (80, 160):
-        model = torsional_pair(B0, 0.1, speed_p=V0 / R_P)
-        stepper = EventNewmarkStepper(model, rtol=1e-11)
-        E, W = [], [0.0]
+        runs = {}
+        for cls in (EventNewmarkStepper, NewmarkStepper):
+            model = torsional_pair(B0, 0.1, speed_p=V0 / R_P)
+            gear = gear_of(model)
+            stepper = cls(model, rtol=1e-11)
+            t, S, E, W = [], [], [], [0.0]
 
-        def on_step(s, info):
-            if info is not None:
-                W.append(W[-1] + stepper.step_work)
-            E.append(0.5 * s.v @ (model.M @ s.v) + model.potential(s.q))
-        t_end = 6 * (T_CONTACT + 2 * B0 / V0)
-        stats = integrate(model, stepper, t_end, T_CONTACT / n, on_step=on_step)
-        plain = integrate(model, NewmarkStepper(model, rtol=1e-11), t_end, T_CONTACT / n)
-        pieces = np.max(np.abs(np.array(E) - E[0] - np.array(W))) / E[0]
-        print(f"T/{n}: energy residual booked per piece {pieces:.2g}, whole-step audit "
-              f"{stats.energy_residual:.2g}, plain Newmark {plain.energy_residual:.2g}; "
-              f"dissipated {-W[-1] / E[0]:.2f} of E0")
-        assert stepper.stats["events"] >= 8
-        assert -W[-1] > 0.2 * E[0]           # the damping work is booked
-        assert stats.energy_residual == pytest.approx(pieces, rel=1e-9)
-        assert pieces <= plain.energy_residual
-        results.append(pieces)
-    assert results[0] / results[1] > 2.0     # and it converges
+            def on_step(s, info):
+                if info is not None:
+                    W.append(W[-1] + getattr(stepper, "step_work", math.nan))
+                t.append(s.t)
+                S.append(gear.w_S @ s.q)
+                E.append(0.5 * s.v @ (model.M @ s.v) + model.potential(s.q))
+            stats = integrate(model, stepper, t_end, T_CONTACT / n, on_step=on_step)
+            runs[cls.name] = (stats, stepper, *map(np.array, (t, S, E, W)))
+        out[n] = runs
+    pieces, _ = exact_clearance(0.0, V0, B0, OMEGA, 0.1, 1.01 * t_end)
+    return out, pieces
+
+
+def test_damped_clearance_dissipation_matches_the_exact_energy_loss(damped_clearance_energy):
+    """Reference: the exact piecewise solution (coupling/clearance_exact.py, closed-form
+    pieces joined at root-found switches; no integrator in it), contact damping ratio 0.1,
+    no-pull lift-off, six contacts from V0 = 0.2 m/s. In free flight (|S| < B0, no spring
+    loaded) the exact energy lost so far is (M_eff / 2) (V0^2 - S'_exact^2) [J]; by the last
+    flight 0.906 of the initial relative energy E0 = M_eff V0^2 / 2 (the common rotation's
+    kinetic energy is untouched: the mesh force does no work on it). At every free-flight step:
+
+    - the damping work the event-located stepper books piece by piece (``step_work``, what
+      the run's energy audit adds up) equals that exact loss within 2.5e-4 E0 at T/80 and
+      1e-4 E0 at T/160 (measured 1.6e-4, 7.2e-5) - 1 % of the dissipated energy would be
+      1e-2 E0 - and the error at least halves with dt (measured 2.25x);
+    - the loss of mechanical energy of the run itself, E(0) - E(t), equals it within
+      1.2e-4 E0 at T/80 (measured 9.3e-5) and converges at second order (ratio > 3.5 per
+      halving, measured 4.0);
+    - plain Newmark, which does not locate the damped onset, is first order there: its
+      loss is off by more than 10x the located run's at both dt (measured 2.4e-3 and
+      8.8e-4 E0), so the check can tell them apart."""
+    runs, pieces = damped_clearance_energy
+    E0 = 0.5 * M_EFF * V0 ** 2
+    err_W, err_E, err_plain = [], [], []
+    for n, by_scheme in runs.items():
+        for name, (stats, stepper, t, S, E, W) in by_scheme.items():
+            _, V_exact = evaluate(pieces, t)
+            free = np.zeros(len(t), bool)
+            for t0, t1, kind, _ in pieces:
+                if kind == "free":
+                    free |= (t > t0) & (t < t1)
+            free &= np.abs(S) < B0
+            loss = 0.5 * M_EFF * (V0 ** 2 - V_exact[free] ** 2)
+            e_E = np.max(np.abs((E[0] - E[free]) - loss)) / E0
+            if name == "newmark":
+                err_plain.append(e_E)
+                print(f"T/{n} plain Newmark: energy loss off by {e_E:.3g} E0")
+                continue
+            assert stepper.stats["events"] >= 8
+            assert free.sum() > 100 and loss[-1] > 0.9 * E0     # most of E0 is dissipated
+            err_W.append(np.max(np.abs(-W[free] - loss)) / E0)
+            err_E.append(e_E)
+            print(f"T/{n} events: booked dissipation off by {err_W[-1]:.3g} E0, energy "
+                  f"loss off by {e_E:.3g} E0 (exact loss at the end {loss[-1] / E0:.4f} E0)")
+    assert err_W[0] < 2.5e-4 and err_W[1] < 1e-4, err_W
+    assert err_W[0] / err_W[1] > 2.0, err_W
+    assert err_E[0] < 1.2e-4 and err_E[0] / err_E[1] > 3.5, err_E
+    assert all(p > 10 * e for p, e in zip(err_plain, err_E)), (err_plain, err_E)
 
 
 # ------------------------------------------------------------ grazes and many switches
@@ -354,9 +393,40 @@ def test_bilinear_bearing_knee_located_keeps_the_energy():
 
 
 # ------------------------------------------------------------------------ the grinder
-def test_grinder_rigid_with_events_against_plain_newmark_ten_times_finer():
+T_GRINDER = 0.02
+
+
+def grinder_run(model, stepper, dt):
+    """Step times [s], S [m], impact force [N] and switching functions along a run of
+    grinder-rigid over T_GRINDER."""
+    gear = gear_of(model)
+    t, S, F, G = [], [], [], []
+
+    def on_step(s, info):
+        t.append(s.t)
+        S.append(gear.w_S @ s.q)
+        F.append(sum(x[0] for x in gear.contact_forces(s.q, s.v)))
+        G.append(gear.switching(s.q, s.v))
+    stats = integrate(model, stepper, T_GRINDER, dt, on_step=on_step)
+    return stats, np.array(t), np.array(S), np.array(F), np.array(G)
+
+
+@pytest.fixture(scope="module")
+def grinder_fine_newmark():
+    """grinder-rigid (the scene users run, the paper's sawtooth pitch errors) under plain
+    Newmark at dt = 1 us over the first 20 ms: the model and (stats, t, S, F, G). Confirmed
+    by solve_ivp to 2.7e-6 B0 through the first contact (below)."""
+    from coupling.build import build_rotor
+    from coupling.scene import load_scene
+
+    model = build_rotor(load_scene("grinder-rigid"))
+    return model, grinder_run(model, NewmarkStepper(model), 1e-6)
+
+
+def test_grinder_rigid_with_events_against_plain_newmark_ten_times_finer(grinder_fine_newmark):
     """Reference: plain Newmark at dt = 1 us on grinder-rigid, first 20 ms (start-up from
-    rest, four contacts on both flanks, undamped mesh as in the paper). At the scene's 10 us:
+    rest, four contacts on both flanks, undamped mesh as in the paper; the fixture,
+    confirmed by solve_ivp in the next test). At the scene's 10 us:
 
     - S and the impact force agree with the reference within 5% of how well plain Newmark
       at 10 us does (measured max|S - S_ref| 5.99e-3 against 5.96e-3 of B0, force
@@ -366,31 +436,15 @@ def test_grinder_rigid_with_events_against_plain_newmark_ten_times_finer():
       contacts), which both share; with undamped contact the force has no jump for the
       events to remove;
     - the energy residual is >= 100x smaller than plain Newmark's at 10 us (measured
-      1.3e-9 against 1.3e-6), and smaller than plain Newmark's at 1 us (2.6e-8);
+      1.6e-11 against 1.3e-6), and smaller than plain Newmark's at 1 us (2.6e-8);
     - the contact onsets are located (4 onsets, 3 lift-offs) and agree with the
       reference's (interpolated on its 1 us grid) within 2 us."""
-    from coupling.build import build_rotor
-    from coupling.scene import load_scene
-
-    model = build_rotor(load_scene("grinder-rigid"))
+    model, (ref_stats, t_ref, S_ref, F_ref, G_ref) = grinder_fine_newmark
     gear = gear_of(model)
-
-    def run(stepper, dt):
-        t, S, F, G = [], [], [], []
-
-        def on_step(s, info):
-            t.append(s.t)
-            S.append(gear.w_S @ s.q)
-            F.append(sum(x[0] for x in gear.contact_forces(s.q, s.v)))
-            G.append(gear.switching(s.q, s.v))
-        stats = integrate(model, stepper, 0.02, dt, on_step=on_step)
-        return stats, np.array(t), np.array(S), np.array(F), np.array(G)
-
-    ref_stats, t_ref, S_ref, F_ref, G_ref = run(NewmarkStepper(model), 1e-6)
-    plain_stats, _, S_plain, F_plain, _ = run(NewmarkStepper(model), 1e-5)
+    plain_stats, _, S_plain, F_plain, _ = grinder_run(model, NewmarkStepper(model), 1e-5)
     switches = []
     stepper = EventNewmarkStepper(model, on_switch=lambda s: switches.append((s.t, s.states)))
-    ev_stats, _, S_ev, F_ev, _ = run(stepper, 1e-5)
+    ev_stats, _, S_ev, F_ev, _ = grinder_run(model, stepper, 1e-5)
     S_r, F_r = S_ref[::10], F_ref[::10]
     runs = {"plain": (S_plain, F_plain), "events": (S_ev, F_ev)}
     e_S = {k: np.max(np.abs(S - S_r)) / gear.B0 for k, (S, F) in runs.items()}
@@ -421,3 +475,44 @@ def test_grinder_rigid_with_events_against_plain_newmark_ten_times_finer():
     assert ev_stats.energy_residual < ref_stats.energy_residual
     assert len(onsets_ev) == len(onsets_ref) >= 3
     assert np.max(np.abs(onsets_ev - onsets_ref)) < 2e-6
+
+
+def test_fine_newmark_grinder_reference_agrees_with_solve_ivp_through_the_first_contact(
+        grinder_fine_newmark):
+    """Reference: scipy's DOP853 at rtol 1e-10 with the contact switches as terminal events
+    and each regime held between them (coupling/ivp_reference.py: nothing shared with the
+    Newmark steppers but the model's force laws), on the fixture's 1 us grid over the
+    first 5 ms: the start-up from rest and the first 0.94 ms of the first contact (onset
+    at 4.065 ms, W_t up to 126 N by 5 ms). The 1 us Newmark reference agrees with it
+    within 3.5e-6 B0 in S (measured 2.70e-6, the margin 30 %; against DOP853 at rtol
+    1e-11 it reads the same 2.70e-6), 85x under the 3e-4 B0 (5 % of plain Newmark's
+    6e-3 B0 error at 10 us) that the comparison above needs. (Over all 20 ms and four
+    contacts, measured once: 7.5e-5 B0, 1.3 % of that error; 55 s of solve_ivp, too long
+    for the suite.) The first onset agrees within 1 us (one sample of the grid). The
+    paper's sawtooth jumps at theta_g = 0, where the gear sits until the first contact:
+    a round-off rotation of -1e-26 rad there puts E_g at e = 50 um instead of 0 and the
+    contact 50 um later (it happened to solve_ivp at rtol 1e-8, which then differed by
+    2.4e-2 B0); the gear's rotation is checked to stay >= 0, so that such a flip is
+    named rather than read as an integrator error."""
+    from coupling.ivp_reference import integrate_ivp
+
+    model, (_, t_ref, S_ref, F_ref, G_ref) = grinder_fine_newmark
+    gear = gear_of(model)
+    window = t_ref <= 0.005 + 1e-12
+    run = integrate_ivp(model, float(t_ref[window][-1]), t_ref[window], method="DOP853",
+                        rtol=1e-10)
+    assert np.array_equal(run.t, t_ref[window])
+    S_ivp = run.q @ gear.w_S
+    err = np.max(np.abs(S_ivp - S_ref[window])) / gear.B0
+    contact_ivp = np.array([sum(x[0] for x in gear.contact_forces(q, v)) for q, v in
+                            zip(run.q, run.v)]) > 0
+    contact_ref = F_ref[window] > 0
+    onset_ivp = run.t[np.argmax(contact_ivp)]
+    onset_ref = t_ref[window][np.argmax(contact_ref)]
+    print(f"grinder-rigid, Newmark 1 us against solve_ivp over 5 ms: {err:.3g} B0; first "
+          f"onset {onset_ref * 1e3:.4f} / {onset_ivp * 1e3:.4f} ms; {run.segments} segments, "
+          f"{run.wall_s:.1f} s")
+    assert np.min(run.q @ gear.w_theta_g) >= 0.0, "the gear turned back across the sawtooth"
+    assert contact_ref.any() and F_ref[window].max() > 100.0      # the window holds a contact
+    assert abs(onset_ivp - onset_ref) <= 1e-6
+    assert err < 3.5e-6, err
