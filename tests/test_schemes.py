@@ -1,9 +1,9 @@
 """The time steppers beside Newmark: generalized-alpha (Chung & Hulbert 1993) and Bathe's
-composite scheme (numerics.md, "Schemes worth having beside it").
+composite scheme (docs/numerics.md, "Schemes worth having beside it").
 
 References used here:
 - each scheme's amplification matrix, built in this file from the scheme's recurrences
-  (numerics.md) with numpy alone, independently of the steppers;
+  (docs/numerics.md) with numpy alone, independently of the steppers;
 - closed forms of their spectral properties: the characteristic polynomials (derived from
   those recurrences), their roots at omega dt -> infinity (-rho_inf, triple; Bathe: 0),
   Newmark's exact phase 2 atan(omega dt / 2), and the leading terms of the period
@@ -22,6 +22,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from coupling.build import build_rotor
+from coupling.ivp_reference import integrate_ivp
 from coupling.modal_housing import housing_block
 from coupling.scene import load_scene
 from rotor.elements import Bearing, Disk, Loss, Motor, Nonlinear, linear_motor_law
@@ -68,7 +69,7 @@ class Oscillator:
 
 def amplification_alpha(rho, W, zeta=0.0):
     """Generalized-alpha's one-step matrix on (d, dt v, dt^2 a) for x'' + 2 zeta w x' + w^2 x
-    = 0 at W = w dt, from the recurrences of numerics.md (time in units of dt):
+    = 0 at W = w dt, from the recurrences of docs/numerics.md (time in units of dt):
         d1 - beta A1 = d0 + V0 + (1/2 - beta) A0,   V1 - gamma A1 = V0 + (1 - gamma) A0,
         (1-am) A1 + 2 zeta W (1-af) V1 + W^2 (1-af) d1 = -am A0 - 2 zeta W af V0 - W^2 af d0."""
     am = (2 * rho - 1) / (rho + 1)
@@ -153,7 +154,7 @@ def elongation_and_decay(lam, W):
 
 
 def test_generalized_alpha_parameters_follow_chung_hulbert():
-    """Closed form (numerics.md): rho_inf = 1 is Newmark's average acceleration with
+    """Closed form (docs/numerics.md): rho_inf = 1 is Newmark's average acceleration with
     am = af = 1/2; rho_inf = 0.5 gives am = 0, af = 1/3 (HHT-alpha), gamma = 5/6,
     beta = 4/9. Exact to 1e-15; rho_inf outside [0, 1] is refused."""
     np.testing.assert_allclose(alpha_parameters(1.0), (0.5, 0.5, 0.5, 0.25), atol=1e-15)
@@ -367,7 +368,7 @@ T_GEAR = 0.015
 @pytest.fixture(scope="module")
 def gear_pair_reference():
     """The gear-pair scene's S(t) over 15 ms (first impacts near 3 ms) under Newmark at
-    dt = 1 us, rtol 1e-10 (its own error against dt = 0.5 us is about 1e-6 B0)."""
+    dt = 1 us, rtol 1e-10; confirmed by solve_ivp to 3.9e-7 B0 (below)."""
     model = build_rotor(load_scene("gear-pair"))
     return model, *gear_run(model, NewmarkStepper(model, rtol=1e-10), 1e-6)
 
@@ -406,13 +407,39 @@ def test_gear_pair_with_backlash_converges_to_fine_newmark_through_impacts(
     assert errs[2] < errs[0] / 8 and errs[2] < 2e-4, errs
 
 
-def test_housing_block_with_massless_seat_dofs_runs():
-    """test_coupled's rotor (bilinear rear bearing) in a 2 kg block with two elastic modes
-    and, in series with the bearings, the seats' residual flexibility (1e-8 m/N): massless
-    static-correction DOFs. Reference: Newmark at dt = 1 us. Over 4 ms at dt = 4 us, each
-    new scheme stays finite, the shaft's lateral motion at the core agrees with the
-    reference within 2 % of its peak, and the massless rows are in balance at every step
-    (|f - K q| on them below 1e-8 of their force terms)."""
+def test_fine_newmark_gear_pair_reference_agrees_with_solve_ivp(gear_pair_reference):
+    """Reference: scipy's DOP853 with the contact switches as terminal events and each
+    regime held between them (coupling/ivp_reference.py; it shares nothing with the
+    Newmark steppers but the model's force laws), at rtol 1e-12, on the fixture's 1 us
+    grid over the same 15 ms. The fine Newmark reference that the scheme test above
+    measures against agrees with it within 5e-7 B0 (measured 3.9e-7 B0, 0.11 um: 0.2 %
+    of the 2e-4 B0 that test asserts, so the reference's own error cannot decide it);
+    solve_ivp at rtol 1e-10 gives the same S within 1e-8 B0 (measured 2.4e-9: it is
+    converged). The
+    reference holds all the impacts: at least 3 onsets, the same count in both."""
+    model, S_ref, F_ref, _ = gear_pair_reference
+    gear = next(e for e in model.nonlinear if isinstance(e, GearImpact))
+    t = np.arange(len(S_ref)) * 1e-6
+    runs = {rtol: integrate_ivp(model, T_GEAR, t, method="DOP853", rtol=rtol)
+            for rtol in (1e-10, 1e-12)}
+    S_ivp = {rtol: run.q @ gear.w_S for rtol, run in runs.items()}
+    assert np.array_equal(runs[1e-12].t, t)
+    err = np.abs(S_ref - S_ivp[1e-12]).max() / gear.B0
+    converged = np.abs(S_ivp[1e-10] - S_ivp[1e-12]).max() / gear.B0
+    onsets_ref = np.count_nonzero(np.diff((F_ref > 0).astype(int)) == 1)
+    print(f"gear pair, Newmark 1 us against solve_ivp: {err:.3g} B0 (solve_ivp rtol 1e-10 "
+          f"against 1e-12: {converged:.2g} B0); {runs[1e-12].segments} segments, "
+          f"{onsets_ref} onsets")
+    assert err < 5e-7, err
+    assert converged < 1e-8, converged
+    assert onsets_ref >= 3 and runs[1e-12].segments >= 2 * onsets_ref - 1
+
+
+def housing_block_rotor():
+    """test_coupled's rotor (bilinear rear bearing, knee at 2 um) in a 2 kg block with two
+    elastic modes and, in series with the bearings, the seats' residual flexibility
+    (1e-8 m/N): six massless static-correction DOFs. Returns the model, the row of the
+    core's lateral y motion and the initial velocity [m/s]."""
     shaft = Shaft("a", length=0.15, d_outer=0.01, E=2.06e11, G=7.9e10, rho=7850.0,
                   beam_elements=4)
     seats = {"rear": (0.0, 0.0, 0.0), "front": (0.15, 0.0, 0.0)}
@@ -427,38 +454,126 @@ def test_housing_block_with_massless_seat_dofs_runs():
     model = assemble([shaft], elements,
                      block=housing_block(modes, residual_flexibility=True))
     lay = model.layout
-    massless = np.flatnonzero(~np.any(model.M != 0.0, axis=1))
-    assert len(massless) == 6, massless
     row = lay.translation_row("a", 0.06, (0, 1, 0))
     v0 = 0.05 * row + 0.05 * lay.translation_row("a", 0.06, (1, 0, 0)) \
         + 0.02 * lay.translation_row("a", 0.12, (0, 0, 1))
+    return model, row, v0
 
+
+T_HOUSING = 4e-3
+
+
+def housing_run(model, row, v0, stepper, dt):
+    """The core's lateral motion [m] at every step, and the worst imbalance of the massless
+    rows relative to their force terms."""
+    massless = np.flatnonzero(~np.any(model.M != 0.0, axis=1))
     absK = np.abs(model.K)
+    y, worst = [], [0.0]
 
-    def run(stepper, dt):
-        y, worst = [], [0.0]
+    def keep(s, info):
+        y.append(row @ s.q)
+        f_c, f_n, _ = model.forces(s.t, s.q, s.v)
+        r = (f_c + f_n - model.K @ s.q - model.C @ s.v)[massless]
+        # The terms before they cancel: bearing force on the seat, correction's spring.
+        scale = max((absK @ np.abs(s.q))[massless].max(), np.abs(f_c[massless]).max(),
+                    1e-300)
+        worst[0] = max(worst[0], np.abs(r).max() / scale)
+    stats = integrate(model, stepper, T_HOUSING, dt, np.zeros(model.n), v0, on_step=keep)
+    assert stats.status == "ok"
+    return np.array(y), worst[0]
 
-        def keep(s, info):
-            y.append(row @ s.q)
-            f_c, f_n, _ = model.forces(s.t, s.q, s.v)
-            r = (f_c + f_n - model.K @ s.q - model.C @ s.v)[massless]
-            # The terms before they cancel: bearing force on the seat, correction's spring.
-            scale = max((absK @ np.abs(s.q))[massless].max(), np.abs(f_c[massless]).max(),
-                        1e-300)
-            worst[0] = max(worst[0], np.abs(r).max() / scale)
-        stats = integrate(model, stepper, 4e-3, dt, np.zeros(lay.n), v0, on_step=keep)
-        assert stats.status == "ok"
-        return np.array(y), worst[0]
-    y_ref, _ = run(NewmarkStepper(model, rtol=1e-10), 1e-6)
+
+@pytest.fixture(scope="module")
+def housing_block_reference():
+    """The housed rotor's core motion over 4 ms under Newmark at dt = 1 us, rtol 1e-10;
+    confirmed by solve_ivp to 4.8e-5 of its peak (below)."""
+    model, row, v0 = housing_block_rotor()
+    y_ref, _ = housing_run(model, row, v0, NewmarkStepper(model, rtol=1e-10), 1e-6)
+    return model, row, v0, y_ref
+
+
+def test_housing_block_with_massless_seat_dofs_runs(housing_block_reference):
+    """The housed rotor of ``housing_block_rotor``: massless static-correction DOFs in
+    series with the bearings. Reference: Newmark at dt = 1 us (fixture; confirmed by
+    solve_ivp below). Over 4 ms at dt = 4 us, each new scheme stays finite, the shaft's
+    lateral motion at the core agrees with the reference within 1e-3 of its peak (their
+    second-order error at 4 us: measured 4.6e-4 for generalized-alpha 0.9, 2.6e-4 for
+    Bathe), and the massless rows are in balance at every step (|f - K q| on them below
+    1e-8 of their force terms)."""
+    model, row, v0, y_ref = housing_block_reference
+    massless = np.flatnonzero(~np.any(model.M != 0.0, axis=1))
+    assert len(massless) == 6, massless
     peak = np.abs(y_ref).max()
     assert peak > 1e-6
     for scheme in ("alpha0.9", "bathe"):
-        y, worst = run(make(scheme, model), 4e-6)
+        y, worst = housing_run(model, row, v0, make(scheme, model), 4e-6)
         diff = np.abs(y - y_ref[::4]).max() / peak
         print(f"{scheme}: lateral motion difference / peak {diff:.3g}, massless rows {worst:.3g}")
         assert np.all(np.isfinite(y))
-        assert diff < 0.02, diff
+        assert diff < 1e-3, diff
         assert worst < 1e-8, worst
+
+
+def test_fine_newmark_housing_reference_agrees_with_solve_ivp(housing_block_reference):
+    """Reference: scipy's DOP853 at rtol 1e-7 on the massive DOFs, with the six massless
+    rows solved at every evaluation for the static corrections that balance them
+    (M q'' = f - C v - K q on the rest; no damping acts on the massless rows, so they
+    are an algebraic constraint: Newton on them, its Jacobian by finite differences per
+    bearing branch, to 1e-12 of their force terms). The shaft's lateral motion at the
+    core from the fixture's Newmark at 1 us agrees with it within 6e-5 of its peak over
+    the 4 ms (measured 4.8e-5, the margin 25 %: 5 % of the 1e-3 the scheme test above
+    asserts, so the reference's own error cannot decide that test). DOP853
+    itself is converged there: at rtol 1e-6 and 1e-8 it gave the same motion within 1.9e-8
+    and 2.6e-9 of the peak (measured once; one run is kept here for time)."""
+    model, row, v0, y_ref = housing_block_reference
+    massless = np.flatnonzero(~np.any(model.M != 0.0, axis=1))
+    massive = np.flatnonzero(np.any(model.M != 0.0, axis=1))
+    K, C = model.K, model.C
+    assert not C[massless].any() and not C[:, massless].any()
+    M_inv = np.linalg.inv(model.M[np.ix_(massive, massive)])
+    jacobians = {}
+
+    def balance_massless(q, v):
+        """q with its massless entries set so that (f - K q) vanishes on their rows."""
+        for _ in range(20):
+            f_c, f_n, states = model.forces(0.0, q, v)
+            r = (f_c + f_n - K @ q)[massless]
+            scale = (np.abs(K[massless]) @ np.abs(q)).max() + np.abs((f_c + f_n)[massless]).max()
+            if np.abs(r).max() <= 1e-12 * scale or scale == 0.0:
+                return q
+            if states not in jacobians:         # piecewise linear: one per bearing branch
+                J = np.empty((len(massless), len(massless)))
+                for j, i in enumerate(massless):
+                    dq = q.copy()
+                    dq[i] += 1e-12
+                    g_c, g_n, _ = model.forces(0.0, dq, v)
+                    J[:, j] = ((g_c + g_n - K @ dq)[massless] - r) / 1e-12
+                jacobians[states] = np.linalg.inv(J)
+            q = q.copy()
+            q[massless] -= jacobians[states] @ r
+        raise AssertionError("the massless rows did not balance")
+
+    n = len(massive)
+
+    def rhs(t, y):
+        q, v = np.zeros(model.n), np.zeros(model.n)
+        q[massive], v[massive] = y[:n], y[n:]
+        q = balance_massless(q, v)
+        f_c, f_n, _ = model.forces(t, q, v)
+        return np.concatenate([y[n:], M_inv @ (f_c + f_n - K @ q - C @ v)[massive]])
+    t = np.arange(len(y_ref)) * 1e-6
+    rtol = 1e-7
+    atol = rtol * np.concatenate([np.full(n, 1e-6), np.full(n, 1e-2)])       # [m], [m/s]
+    sol = solve_ivp(rhs, (0.0, T_HOUSING), np.concatenate([np.zeros(n), v0[massive]]),
+                    method="DOP853", rtol=rtol, atol=atol, t_eval=t)
+    assert sol.status == 0, sol.message
+    y_ivp = row[massive] @ sol.y[:n]
+    peak = np.abs(y_ivp).max()
+    err = np.abs(y_ref - y_ivp).max() / peak
+    print(f"housing block, Newmark 1 us against solve_ivp: {err:.3g} of the peak "
+          f"{peak * 1e6:.2f} um; {sol.nfev} evaluations, {len(jacobians)} bearing branches")
+    assert len(jacobians) == 3                    # both sides of the knee were reached
+    assert err < 6e-5, err
 
 
 # ---------------------------------------------------------- high-frequency dissipation
