@@ -68,8 +68,17 @@ def test_quick_accuracy_study_writes_its_report(tmp_path):
     """A small version of `gears study accuracy`: the clearance oscillator and the gear
     pair, Newmark and Bathe, 3-4 dt each and the solve_ivp peer. The report, the plots and
     the CSV (with the columns the issue names) are written; on the clearance oscillator the
-    errors fall as dt falls (slope > 0.8 for each scheme; exact reference), and on the gear
-    pair the fine reference is confirmed by solve_ivp to 1e-4 of B0."""
+    errors fall as dt falls (slope > 0.8 for each scheme; exact reference).
+
+    On the gear pair the quick study's fine reference (event-located Newmark at
+    dt_ref = 6.25e-7 s over 10 ms, two contacts) is confirmed by solve_ivp (DOP853, rtol
+    1e-12, events) within 1.3e-7 B0: measured 1.19e-7, the margin 10 % (both runs are
+    deterministic; it leaves room for round-off of another machine, not for a change of
+    the schemes). The README's 8e-9 B0 is the full study's reference (dt_ref = 7.8e-8 s,
+    8x finer, over 30 ms and six contacts; measured 8.31e-9 B0 in 145 s, too long for the
+    suite). The quick figure is consistent with it for a second-order scheme: 8x the step
+    would give 64 x 8.3e-9 = 5.3e-7 over the 30 ms; the first 10 ms, with two of the six
+    contacts, show 1.19e-7."""
     result = study(schemes=["newmark", "bathe"], quick=True, repeats=0, say=lambda m: None)
     files = write_report(result, tmp_path)
     assert all(f.exists() and f.stat().st_size > 0 for f in files)
@@ -82,6 +91,34 @@ def test_quick_accuracy_study_writes_its_report(tmp_path):
     rows = result["rows"]
     for scheme in ("newmark", "bathe"):
         assert slope([r for r in rows if r.scene == "clearance" and r.scheme == scheme]) > 0.8
-    assert result["references"]["gear-pair"]["confirmation_err_S_over_B0"] < 1e-4
+    confirmation = result["references"]["gear-pair"]["confirmation_err_S_over_B0"]
+    print(f"gear pair, quick reference against solve_ivp: {confirmation:.3g} B0")
+    assert confirmation < 1.3e-7, confirmation
     report = (tmp_path / "report.md").read_text()
     assert "Recommended settings" in report and "Observed order" in report
+
+
+GRINDER_WINDOW = 0.005      # [s]: the start-up from rest and the first contact (4.06 ms)
+
+
+def test_grinder_fine_reference_is_confirmed_by_solve_ivp_through_the_first_contact():
+    """The accuracy study's grinder reference exactly as `gears study accuracy` builds it
+    (grinder-rigid with the sinusoidal pitch errors, event-located Newmark at
+    dt_ref = 4e-5 / 2^7 = 3.125e-7 s) and its confirmation by the independent solve_ivp
+    (coupling/ivp_reference.py: DOP853, rtol 1e-12, contact switches as events; on the
+    40 us grid of the coarsest dt), over the shortest window that holds a contact: the
+    first 5 ms, the first onset at 4.06 ms, W_t up to 126 N. Agreement within 3e-7 B0
+    (measured 2.60e-7; the margin 15 %, both deterministic), and the peak force within
+    1e-5 (measured 8.3e-7). Over the full 20 ms and four contacts the README's 7e-6 B0
+    (measured 7.24e-6; 157 s, too long for the suite): the error grows with each contact,
+    and through the first one the error is 28x below that claim."""
+    import dataclasses
+
+    from coupling.accuracy_study import problems, reference
+
+    grinder = next(p for p in problems(quick=False) if p.name == "grinder")
+    assert grinder.dt_ref == pytest.approx(3.125e-7, rel=1e-12)
+    ref = reference(dataclasses.replace(grinder, t_end=GRINDER_WINDOW), say=print)
+    assert len(ref["onsets"]) == 1 and ref["peak"] > 100.0, (ref["onsets"], ref["peak"])
+    assert ref["confirmation_err_S_over_B0"] < 3e-7, ref["confirmation_err_S_over_B0"]
+    assert ref["confirmation_err_peak_rel"] < 1e-5, ref["confirmation_err_peak_rel"]
