@@ -534,9 +534,9 @@ def test_bench_modes_slepc_and_scipy_agree_on_the_grinder_housing(tmp_path):
     """`gears bench modes grinder --mesh-size 0.02 --n-modes 10 --repeats 1`: the same K
     and M by SLEPc and by scipy's eigsh (an eigensolver outside GEARS). bench_modes.json
     has both frequency lists: the six rigid-body modes within 0.01 Hz of 0, the elastic
-    ones agreeing to 1e-8 (the README's 6 mm figure: 2.9e-11), as reported, and above the
-    converged values of the finest mesh (h = 4 mm, README "Housing modes from CAD"): P2
-    elements are upper bounds (Rayleigh-Ritz)."""
+    ones agreeing to 1e-8 (measured 5e-12; the README's at 6 mm: 2.9e-11), as reported,
+    and above the converged values of the finest mesh (h = 4 mm, README "Housing modes from
+    CAD"): P2 elements are upper bounds (Rayleigh-Ritz)."""
     out = tmp_path / "bench"
     done = ok(gears("bench", "modes", "grinder", "--mesh-size", "0.02", "--n-modes", "10",
                     "--repeats", "1", "-o", out))
@@ -574,7 +574,7 @@ def test_modes_of_a_step_bar_with_material_match_euler_bernoulli(tmp_path):
     free-free, six rigid-body modes, the mass rho L b t = 0.0675 kg (1e-9), and the first
     bending modes against Euler-Bernoulli free-free (docs/validation.md, "Beams and
     shafts": beta L = 4.7300, 7.8532): first in z (105.40 Hz), first in y (210.80 Hz),
-    second in z (290.5 Hz), each within 0.3 % (measured -0.01, -0.12, -0.05 %; shear and
+    second in z (290.6 Hz), each within 0.3 % (measured -0.03, -0.14, -0.09 %; shear and
     rotary inertia lower them by at most 0.15 % at L/b = 50), told apart by the direction
     of their motion (> 90 % of it in z or y). The printed table is the file's."""
     from housing.modes_file import read_modes
@@ -641,8 +641,8 @@ def test_measure_with_a_scene_and_a_reference_level_gives_the_run_s(tmp_path):
     docs/grinder.md). With `--reference-m R`, R the mean of the S the pickups saw over the
     samples where the measurement knows S, the measured S is the run's S itself, level
     included: the RMS of the difference (no mean removed) within 2 % of B0 in running
-    (0.1-0.2 s; the README's round trip at 1 % noise: 1.2 %), and exactly the first
-    measurement shifted by R (1e-12 m)."""
+    (0.1-0.2 s; measured 1.1 %; the README's round trip at 1 % noise: 1.2 %), and exactly
+    the first measurement shifted by R (1e-12 m)."""
     scene = tmp_path / "grinder-rigid-pickups.toml"
     scene.write_text(replaced(
         GRINDER_RIGID, (r"^t_end_s = 2\.0$", "t_end_s = 0.2"),
