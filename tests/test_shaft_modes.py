@@ -547,7 +547,7 @@ def jeffcott_whirl(shaft, disk, k_b, c_b, Omega):
         (F^-1 - Omega^2 diag(m, Id - Ip)) [Z, Psi] = [m e Omega^2, 0].
     At mid-span (a = b) the tilt drops out and this is the Jeffcott rotor of
     docs/validation.md, r = m e Omega^2 / |k_s - m Omega^2| with k_s the shaft and bearings
-    in series."""
+    in series (complex with the bearings' damping: c_b acts through them only)."""
     E, nu, d, L = shaft.youngs_modulus_Pa, shaft.poisson_ratio, shaft.diameter_m, shaft.length_m
     G = E / (2 * (1 + nu))
     A, I = section(d)
@@ -557,7 +557,8 @@ def jeffcott_whirl(shaft, disk, k_b, c_b, Omega):
     bending = np.array([[a * a * b * b, a * b * (b - a)],
                         [a * b * (b - a), a * a - a * b + b * b]]) / (3 * E * I * L)
     shear = np.array([[a * b / L, 0.0], [0.0, 1.0 / L]]) / (kappa * G * A)
-    bearings = np.array([[a * a + b * b, a - b], [a - b, 2.0]]) / ((k_b + 1j * Omega * c_b) * L * L)
+    k = k_b + 1j * Omega * c_b
+    bearings = np.array([[a * a + b * b, a - b], [a - b, 2.0]]) / (k * L * L)
     D = np.linalg.inv(bending + shear + bearings) \
         - Omega ** 2 * np.diag([disk.mass_kg, disk.Id_kg_m2 - disk.Ip_kg_m2])
     Z, Psi = np.linalg.solve(D, [disk.unbalance_kg_m * Omega ** 2, 0.0])
