@@ -36,6 +36,11 @@ from .elements import Nonlinear
 from .layout import Layout
 
 TWO_PI = 2.0 * math.pi
+#: Angles this close below a whole revolution [rad] count as its start: the paper's
+#: sawtooth jumps from e back to 0 at theta = 0, where every run starts, and a round-off
+#: sized backward rotation (1e-13 rad) must not read the full error e there. Moving the
+#: jump by 1e-9 rad (7 pm on a 7 mm pitch circle) changes nothing physical.
+SAWTOOTH_JUMP_GUARD_RAD = 1e-9
 
 
 # ---------------------------------------------------------------------- pitch errors
@@ -44,7 +49,7 @@ class PitchError:
     """Cumulative pitch deviation E(theta) [m] of one member and its slope dE/dtheta.
 
     kind 'none'; 'paper': E = e (theta mod 2 pi) / 2 pi (paper Eqs. 5-6, with
-    0 <= theta < 2 pi); 'sinusoid': E = e sin(theta + phase), once per revolution;
+    0 <= theta < 2 pi; the jump sits SAWTOOTH_JUMP_GUARD_RAD below each whole turn); 'sinusoid': E = e sin(theta + phase), once per revolution;
     'table': one measured value per tooth [m], interpolated linearly and periodically
     between tooth positions theta_k = 2 pi k / N.
     """
@@ -58,7 +63,10 @@ class PitchError:
         if self.kind == "none" or (self.kind != "table" and self.e == 0.0):
             return 0.0, 0.0
         if self.kind == "paper":
-            return self.e * (theta % TWO_PI) / TWO_PI, self.e / TWO_PI
+            x = theta % TWO_PI
+            if x > TWO_PI - SAWTOOTH_JUMP_GUARD_RAD:
+                x -= TWO_PI
+            return self.e * x / TWO_PI, self.e / TWO_PI
         if self.kind == "sinusoid":
             return self.e * math.sin(theta + self.phase), self.e * math.cos(theta + self.phase)
         if self.kind == "table":

@@ -389,6 +389,36 @@ def test_pitch_error_forms():
             assert pe(theta)[1] == pytest.approx(slope, rel=1e-5, abs=1e-12)
 
 
+
+def test_sawtooth_reads_no_error_a_round_off_below_its_start():
+    """The paper's sawtooth (Eqs. 5-6) jumps from e back to 0 at theta = 0, where every run
+    starts. A backward rotation of round-off size (the pinion's torsion lags by 1e-13 rad
+    in the first steps) must read E = 0, not the full e: closed form E = e theta / 2 pi
+    with the jump 1e-9 rad below each whole turn; a real backward rotation (1e-6 rad)
+    still reads the previous tooth's e."""
+    e = 50e-6
+    paper = PitchError("paper", e)
+    for theta in (-1e-13, -7e-13, 2 * math.pi - 1e-13, -2 * math.pi - 1e-12):
+        assert abs(paper(theta)[0]) < 1e-15, theta
+    assert paper(-1e-6)[0] == pytest.approx(e * (1.0 - 1e-6 / (2 * math.pi)), rel=1e-12)
+
+
+@pytest.mark.parametrize("engine", ["python", "native"])
+def test_grinder_start_shows_no_pitch_error_spike_before_the_pinion_turns(engine):
+    """grinder-rigid from rest: over the first 60 us the pinion turns by less than 1e-5 rad
+    (the torque pulsation starts from 0), so S = r_p theta_p + E_p - ... stays under
+    1e-7 m, far below the sawtooth's e = 50 um that a round-off flip at theta = 0 used to
+    put into S at t = 10-30 us (both engines)."""
+    from coupling.run import simulate
+    from coupling.scene import load_scene
+    from rotor import native
+
+    if engine == "native" and not native.available()[0]:
+        pytest.fail("the native kernel is not built: " + native.available()[1])
+    result, _ = simulate(load_scene("grinder-rigid"), t_end=6e-5, engine=engine)
+    S = np.asarray(result.signals["bevel_S_m"])
+    assert len(S) >= 3 and np.max(np.abs(S)) < 1e-7, S
+
 def test_pitch_errors_shift_the_relative_displacement():
     """S = S_p + E_p - (S_g + E_g) (paper Eq. 4) on the external spur pair, where the gear
     meshes turning negatively about its axis: S_g and E_g are taken in that sense."""

@@ -269,7 +269,11 @@ struct PitchError {
   // E(theta) [m] and dE/dtheta (rotor/gear.py PitchError.__call__)
   void eval(double theta, double &E, double &dE) const {
     if (kind == 0 || (kind != 3 && e == 0.0)) { E = 0.0; dE = 0.0; return; }
-    if (kind == 1) { E = e * py_mod(theta, TWO_PI) / TWO_PI; dE = e / TWO_PI; return; }
+    if (kind == 1) {     // the jump SAWTOOTH_JUMP_GUARD_RAD below each turn, as gear.py
+      double x = py_mod(theta, TWO_PI);
+      if (x > TWO_PI - 1e-9) x -= TWO_PI;
+      E = e * x / TWO_PI; dE = e / TWO_PI; return;
+    }
     if (kind == 2) { E = e * std::sin(theta + phase); dE = e * std::cos(theta + phase); return; }
     if (n == 0) { E = 0.0; dE = 0.0; return; }
     double x = py_mod(theta, TWO_PI) / TWO_PI * (double)n;
