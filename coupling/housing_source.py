@@ -11,8 +11,8 @@ import logging
 from pathlib import Path
 from typing import Callable, Optional
 
-from .errors import GearsInputError, SceneError
-from .scene import HousingSpec, Scene
+from coupling.errors import GearsInputError, SceneError
+from coupling.scene.spec import HousingSpec, Scene
 
 log = logging.getLogger(__name__)
 

@@ -8,18 +8,18 @@ import math
 import numpy as np
 import pytest
 
-from coupling.accuracy_study import (CLEARANCE_B0, CLEARANCE_V0, Row, clearance_pair,
+from coupling.studies.accuracy import (CLEARANCE_B0, CLEARANCE_V0, Row, clearance_pair,
                                      error_at_wall, mesh_omega, onsets, slope, study,
                                      write_report)
-from coupling.clearance_exact import evaluate, exact_clearance
-from coupling.ivp_reference import integrate_ivp
+from coupling.studies.clearance_exact import evaluate, exact_clearance
+from coupling.studies.ivp_reference import integrate_ivp
 from rotor.gear import GearImpact
 
 
 @pytest.mark.parametrize("zeta", [0.0, 0.1])
 @pytest.mark.parametrize("method", ["DOP853", "Radau"])
 def test_solve_ivp_reference_matches_the_exact_clearance_solution(method, zeta):
-    """Reference: the exact piecewise solution (coupling.clearance_exact). solve_ivp with
+    """Reference: the exact piecewise solution (coupling.studies.clearance_exact). solve_ivp with
     the regimes held between events and the switches as terminal events, rtol 1e-10:
     S within 1e-7 of B0 over six contacts (observed 2e-10 .. 3e-9), and every contact onset
     found (the same number of segments as switches + 1)."""
@@ -105,7 +105,7 @@ def test_grinder_fine_reference_is_confirmed_by_solve_ivp_through_the_first_cont
     """The accuracy study's grinder reference exactly as `gears study accuracy` builds it
     (grinder-rigid with the sinusoidal pitch errors, event-located Newmark at
     dt_ref = 4e-5 / 2^7 = 3.125e-7 s) and its confirmation by the independent solve_ivp
-    (coupling/ivp_reference.py: DOP853, rtol 1e-12, contact switches as events; on the
+    (coupling/studies/ivp_reference.py: DOP853, rtol 1e-12, contact switches as events; on the
     40 us grid of the coarsest dt), over the shortest window that holds a contact: the
     first 5 ms, the first onset at 4.06 ms, W_t up to 126 N. Agreement within 3e-7 B0
     (measured 2.60e-7; the margin 15 %, both deterministic), and the peak force within
@@ -114,7 +114,7 @@ def test_grinder_fine_reference_is_confirmed_by_solve_ivp_through_the_first_cont
     and through the first one the error is 28x below that claim."""
     import dataclasses
 
-    from coupling.accuracy_study import problems, reference
+    from coupling.studies.accuracy import problems, reference
 
     grinder = next(p for p in problems(quick=False) if p.name == "grinder")
     assert grinder.dt_ref == pytest.approx(3.125e-7, rel=1e-12)

@@ -47,8 +47,8 @@ from .isolation import pvbatch_command
 
 REPO = Path(__file__).resolve().parents[1]
 HERE = Path(__file__).resolve().parent
-GRINDER = (REPO / "coupling" / "scenes" / "grinder.toml").read_text(encoding="utf-8")
-GRINDER_RIGID = (REPO / "coupling" / "scenes" / "grinder-rigid.toml").read_text(encoding="utf-8")
+GRINDER = (REPO / "coupling" / "scene" / "builtin" / "grinder.toml").read_text(encoding="utf-8")
+GRINDER_RIGID = (REPO / "coupling" / "scene" / "builtin" / "grinder-rigid.toml").read_text(encoding="utf-8")
 
 # The grinder (docs/grinder.md): bevel pair, motor, losses, inertias [SI].
 R_P, R_G, B0, K_MESH, E_PITCH = 0.007, 0.0175, 0.29e-3, 680000.0, 50e-6
@@ -56,7 +56,7 @@ T_S, OMEGA_0, F_MAINS = 0.8, 1500.0, 50.0
 BRUSH, FAN = 1.0e-5, 7.5e-8
 SHAFT_IP_PER_M = 7850.0 * math.pi * 0.010 ** 4 / 32          # rho J of a 10 mm shaft [kg m]
 J_ARMATURE = 2.0e-6 + 6.0e-5 + 6.0e-6 + 2.5e-7 + SHAFT_IP_PER_M * 0.155   # [kg m^2]
-# The quick demo's settings (coupling/cli.py QUICK_DEMO, documented in its --help).
+# The quick demo's settings (coupling/cli/commands.py QUICK_DEMO, documented in its --help).
 QUICK_T_END, QUICK_DT, QUICK_SAMPLE, QUICK_STATE = 0.2, 1e-5, 2e-5, 1e-4
 QUICK_ZOOM, QUICK_FRAME = (0.16, 0.2), 1e-3
 # README, "Housing modes from CAD": the grinder housing at h = 10 mm, modes 7-14 [Hz], and

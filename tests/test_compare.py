@@ -1,4 +1,4 @@
-"""Measurement against simulation (coupling.compare): S, contact, impacts per revolution and
+"""Measurement against simulation (coupling.experiment.compare): S, contact, impacts per revolution and
 acceleration metrics on synthetic records whose answers are known in closed form."""
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import h5py
 import numpy as np
 import pytest
 
-from coupling.compare import HYSTERESIS_OVER_B0, compare, contact_from_S, contact_pattern
+from coupling.experiment.compare import HYSTERESIS_OVER_B0, compare, contact_from_S, contact_pattern
 from coupling.errors import GearsInputError
-from coupling.results import Result, write_h5
+from coupling.run.results import Result, write_h5
 
 B0 = 1e-4                       # backlash [m]
 A = 1.2e-4                      # rattle amplitude [m]: plateaus d = 0.2 B0 beyond the flanks

@@ -12,8 +12,8 @@ import pytest
 import scipy.linalg
 
 from coupling.modal_housing import housing_block, housing_energy
-from coupling.run import simulate
-from coupling.scene import load_scene
+from coupling.run.simulate import simulate
+from coupling.scene.spec import load_scene
 from housing.modes_file import ModesData
 from rotor.elements import Bearing, Disk
 from rotor.integrators import NewmarkStepper, integrate
@@ -262,7 +262,7 @@ def test_housed_scene_runs_from_its_cached_modes_without_fenicsx(tmp_path):
     import json
 
     from coupling.housing_source import modes_request
-    from coupling.run import MODES_FILE
+    from coupling.run.simulate import MODES_FILE
     from housing.modes_file import write_modes
     from housing.request import request_provenance
 
@@ -275,8 +275,8 @@ def test_housed_scene_runs_from_its_cached_modes_without_fenicsx(tmp_path):
     done = run_without_fenicsx(f"""
         import dataclasses, warnings
         import h5py
-        from coupling.scene import load_scene
-        from coupling.run import run_scene
+        from coupling.scene.spec import load_scene
+        from coupling.run.simulate import run_scene
         from coupling.errors import GearsInputError
         warnings.simplefilter("ignore")
         s = load_scene('grinder')

@@ -12,7 +12,7 @@ import pytest
 
 from coupling.modal_housing import housing_block, select_modes, stator_rotation_row
 from coupling.partitioned import PartitionedStepper
-from coupling.run import simulate
+from coupling.run.simulate import simulate
 from housing.modes_file import ModesData
 from rotor.elements import Bearing, Disk, Motor, linear_motor_law
 from rotor.integrators import IntegrationError, NewmarkStepper, integrate

@@ -5,7 +5,7 @@ with the same shape at every seat, a residual flexibility of 2e-8 m/N times the 
 over 20 ms. What `./gears demo` runs is different: FEM modes of the built-in grinder housing
 (every seat its own mode shapes), the full residual flexibility between the seats (coupled
 static corrections), the motor reaction on the stator's rotation row, for 2 s. Here the
-same kind of housing goes through the project's own pipeline (coupling.run.housing_modes:
+same kind of housing goes through the project's own pipeline (coupling.run.simulate.housing_modes:
 the built-in CAD -> gmsh -> dolfinx -> SLEPc -> ModesData), on a coarse mesh (h = 10 mm,
 24 modes: six rigid-body modes on the scene's 20 Hz suspension and 18 elastic ones, 733 Hz
 to 2.52 kHz), once per module, and the grinder start-up runs 0.2 s at the scene's
@@ -19,7 +19,7 @@ scene and modes. Tolerances (those of tests/test_native.py, whose comparison is 
 - native-exact: the states q and every rotor signal bit for bit, the same iteration count
   at every step, the energy audit bit for bit (the housing accelerations phi_s @ a within
   1e-9 of their peak: numpy's batched matmul sums in its own order);
-- both: the summary's figures (coupling.results.summarize: peak and steady impact force,
+- both: the summary's figures (coupling.run.results.summarize: peak and steady impact force,
   housing acceleration, |S| max, final speeds) within 1e-6 relative (six significant
   digits), the contact fraction and the impact counts exactly.
 
@@ -39,11 +39,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from coupling.build import build_rotor
+from coupling.scene.build import build_rotor
 from coupling.modal_housing import MotorReaction
-from coupling.results import summarize
-from coupling.run import housing_modes, simulate
-from coupling.scene import load_scene
+from coupling.run.results import summarize
+from coupling.run.simulate import housing_modes, simulate
+from coupling.scene.spec import load_scene
 
 from .test_native import assert_same_run, kernel  # noqa: F401  (kernel: autouse fixture)
 
@@ -65,7 +65,7 @@ COUNTS = ("forward_impacts", "reverse_impacts", "contact_time_fraction", "steps"
 @pytest.fixture(scope="module")
 def grinder_on_fem_modes(tmp_path_factory):
     """The grinder scene at h = 10 mm and 24 modes, cut to 0.2 s, and its housing modes
-    computed through coupling.run.housing_modes (FEniCSx) into a fresh cache folder."""
+    computed through coupling.run.simulate.housing_modes (FEniCSx) into a fresh cache folder."""
     base = load_scene("grinder")
     scene = dataclasses.replace(
         base, housing=dataclasses.replace(base.housing, mesh_size_m=MESH_SIZE_M,

@@ -1,5 +1,5 @@
 """Newmark with contact-event location (rotor/integrators/events.py) against exact
-references: the clearance oscillator's piecewise solution (coupling/clearance_exact.py), a graze's
+references: the clearance oscillator's piecewise solution (coupling/studies/clearance_exact.py), a graze's
 free-flight parabola, energy conservation of piecewise-linear regimes, and the grinder
 against plain Newmark at a 10x finer step. Run with ``pytest -s`` for the measured
 numbers."""
@@ -18,7 +18,7 @@ from rotor.integrators.events import EventNewmarkStepper
 from rotor.model import assemble
 from rotor.shaft import Shaft
 
-from coupling.clearance_exact import evaluate, exact_clearance
+from coupling.studies.clearance_exact import evaluate, exact_clearance
 from .test_gear_impact import J_G, J_P, K_MESH, M_EFF, OMEGA, R_G, R_P, torsional_pair
 
 T_CONTACT = math.pi / OMEGA          # duration of an undamped contact [s]
@@ -108,7 +108,7 @@ def test_switching_signs_are_exactly_the_states_evaluate_returns():
 
 # ---------------------------------------------------------- the clearance oscillator
 def test_damped_clearance_oscillator_regains_second_order_with_events():
-    """Reference: the exact piecewise solution (coupling/clearance_exact.py), contact damping
+    """Reference: the exact piecewise solution (coupling/studies/clearance_exact.py), contact damping
     zeta = 0.1, no-pull lift-off. Plain Newmark is erratic there, about first order
     (test_gear_impact measured 1.06e-2, 5.3e-3, 1.04e-2, 3.3e-3, 5.7e-4 of B0 at
     T/80..T/1280). With the switches located, the least-squares slope of max|S - S_exact|
@@ -192,7 +192,7 @@ def damped_clearance_energy():
 
 
 def test_damped_clearance_dissipation_matches_the_exact_energy_loss(damped_clearance_energy):
-    """Reference: the exact piecewise solution (coupling/clearance_exact.py, closed-form
+    """Reference: the exact piecewise solution (coupling/studies/clearance_exact.py, closed-form
     pieces joined at root-found switches; no integrator in it), contact damping ratio 0.1,
     no-pull lift-off, six contacts from V0 = 0.2 m/s. In free flight (|S| < B0, no spring
     loaded) the exact energy lost so far is (M_eff / 2) (V0^2 - S'_exact^2) [J]; by the last
@@ -416,8 +416,8 @@ def grinder_fine_newmark():
     """grinder-rigid (the scene users run, the paper's sawtooth pitch errors) under plain
     Newmark at dt = 1 us over the first 20 ms: the model and (stats, t, S, F, G). Confirmed
     by solve_ivp to 2.7e-6 B0 through the first contact (below)."""
-    from coupling.build import build_rotor
-    from coupling.scene import load_scene
+    from coupling.scene.build import build_rotor
+    from coupling.scene.spec import load_scene
 
     model = build_rotor(load_scene("grinder-rigid"))
     return model, grinder_run(model, NewmarkStepper(model), 1e-6)
@@ -480,7 +480,7 @@ def test_grinder_rigid_with_events_against_plain_newmark_ten_times_finer(grinder
 def test_fine_newmark_grinder_reference_agrees_with_solve_ivp_through_the_first_contact(
         grinder_fine_newmark):
     """Reference: scipy's DOP853 at rtol 1e-10 with the contact switches as terminal events
-    and each regime held between them (coupling/ivp_reference.py: nothing shared with the
+    and each regime held between them (coupling/studies/ivp_reference.py: nothing shared with the
     Newmark steppers but the model's force laws), on the fixture's 1 us grid over the
     first 5 ms: the start-up from rest and the first 0.94 ms of the first contact (onset
     at 4.065 ms, W_t up to 126 N by 5 ms). The 1 us Newmark reference agrees with it
@@ -494,7 +494,7 @@ def test_fine_newmark_grinder_reference_agrees_with_solve_ivp_through_the_first_
     contact 50 um later (it happened to solve_ivp at rtol 1e-8, which then differed by
     2.4e-2 B0); the gear's rotation is checked to stay >= 0, so that such a flip is
     named rather than read as an integrator error."""
-    from coupling.ivp_reference import integrate_ivp
+    from coupling.studies.ivp_reference import integrate_ivp
 
     model, (_, t_ref, S_ref, F_ref, G_ref) = grinder_fine_newmark
     gear = gear_of(model)

@@ -12,7 +12,7 @@ from rotor.integrators import NewmarkStepper, integrate
 from rotor.model import assemble
 from rotor.shaft import Shaft
 
-from coupling.clearance_exact import evaluate, exact_clearance
+from coupling.studies.clearance_exact import evaluate, exact_clearance
 
 R_P, R_G = 0.007, 0.0175          # pitch radii of the grinder's pair (module 1 mm, 14/35)
 J_P, J_G = 6.9e-5, 1.98e-4        # armature side and spindle side [kg m^2]
@@ -90,7 +90,7 @@ def clearance_error(dt, zeta=0.0, t_end=None):
 
 
 def test_clearance_oscillator_converges_at_second_order_without_damping():
-    """Exact piecewise reference (coupling/clearance_exact.py). Undamped contact: the contact force
+    """Exact piecewise reference (coupling/studies/clearance_exact.py). Undamped contact: the contact force
     is continuous, so average acceleration keeps about second order; measured slope of
     max|S - S_exact| / B0 against dt must be above 1.8 and the finest error below 1e-3."""
     T = math.pi / OMEGA
@@ -237,8 +237,8 @@ BEND_GEAR = np.array([-1e-4, 2.5e-4, 0.0])        # about x and y (the spindle b
 
 @pytest.fixture(scope="module")
 def grinder_rigid_model():
-    from coupling.build import build_rotor
-    from coupling.scene import load_scene
+    from coupling.scene.build import build_rotor
+    from coupling.scene.spec import load_scene
 
     return build_rotor(load_scene("grinder-rigid"))
 
@@ -297,8 +297,8 @@ def test_paper_backlash_sensitivity_sets_the_load_from_the_node_translations():
     Delta B here (Eq. 8 has the translations only): they are set too, to show it."""
     import dataclasses
 
-    from coupling.build import build_rotor
-    from coupling.scene import load_scene
+    from coupling.scene.build import build_rotor
+    from coupling.scene.spec import load_scene
 
     scene = load_scene("grinder-rigid")
     g = dataclasses.replace(scene.gears[0], backlash_sensitivity=(0.0, 0.0, 1.0))
@@ -328,8 +328,8 @@ def test_bevel_flank_directions_follow_the_pitch_cones():
     """docs/grinder.md: on each member the tooth force splits into W_t, a radial part
     W_t tan(alpha) cos(gamma) and an axial part W_t tan(alpha) sin(gamma); the separating
     parts are the same on both flanks. Pitch cone angles atan(14/35) = 21.80 deg."""
-    from coupling.build import build_rotor
-    from coupling.scene import load_scene
+    from coupling.scene.build import build_rotor
+    from coupling.scene.spec import load_scene
 
     model = build_rotor(load_scene("grinder-rigid"))
     geo = next(e for e in model.nonlinear if isinstance(e, GearImpact)).geo
@@ -349,8 +349,8 @@ def test_backlash_grows_when_the_members_separate():
     """Delta B (paper Eq. 8): moving the gear away from the pinion along s_hat by d raises
     both flanks' backlash by d tan(alpha); moving it along the tangent t raises the forward
     backlash and lowers the reverse one by d."""
-    from coupling.build import build_rotor
-    from coupling.scene import load_scene
+    from coupling.scene.build import build_rotor
+    from coupling.scene.spec import load_scene
 
     model = build_rotor(load_scene("grinder-rigid"))
     gear = next(e for e in model.nonlinear if isinstance(e, GearImpact))
@@ -409,8 +409,8 @@ def test_grinder_start_shows_no_pitch_error_spike_before_the_pinion_turns(engine
     (the torque pulsation starts from 0), so S = r_p theta_p + E_p - ... stays under
     1e-7 m, far below the sawtooth's e = 50 um that a round-off flip at theta = 0 used to
     put into S at t = 10-30 us (both engines)."""
-    from coupling.run import simulate
-    from coupling.scene import load_scene
+    from coupling.run.simulate import simulate
+    from coupling.scene.spec import load_scene
     from rotor import native
 
     if engine == "native" and not native.available()[0]:

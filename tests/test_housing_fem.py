@@ -571,8 +571,8 @@ def test_coupled_grinder_keeps_its_energy_balance(grinder_modes):
     impacts: the largest residual stays below 2e-3 of the energy scale (the grounded rotor
     shows 4.8e-4 over its 2 s run; contact and the axial knee are not located inside the
     step, so this is the level of that error, not round-off)."""
-    from coupling.run import simulate
-    from coupling.scene import load_scene
+    from coupling.run.simulate import simulate
+    from coupling.scene.spec import load_scene
 
     data, _ = grinder_modes
     scene = load_scene("grinder")
@@ -580,7 +580,7 @@ def test_coupled_grinder_keeps_its_energy_balance(grinder_modes):
                                 output=dataclasses.replace(scene.output, state_interval_s=0.0))
     result, stats = simulate(scene, modes=data)
     assert stats.status == "ok"
-    from coupling.build import build_rotor
+    from coupling.scene.build import build_rotor
 
     assert any(".res" in n for n in build_rotor(scene, data).dof_names)
     assert np.max(result.signals["bevel_impact_force_N"]) > 10.0

@@ -14,12 +14,12 @@ import json
 import numpy as np
 import pytest
 
-from coupling.cli import main
-from coupling.measure import MeshInfo, measure
-from coupling.pickups import pickup_angle, pickup_angles, pickup_signals, relative_displacement
-from coupling.run import run_scene
-from coupling.scene import PickupSpec, load_scene
-from coupling.build import build_elements
+from coupling.cli.commands import main
+from coupling.experiment.measure import MeshInfo, measure
+from coupling.experiment.pickups import pickup_angle, pickup_angles, pickup_signals, relative_displacement
+from coupling.run.simulate import run_scene
+from coupling.scene.spec import PickupSpec, load_scene
+from coupling.scene.build import build_elements
 
 B0 = 0.29e-3                     # grinder-rigid's backlash [m]
 REALISTIC_NOISE_V = 0.01         # 1 % of the 1 V amplitude: a signal-to-noise ratio of 40 dB
@@ -224,7 +224,7 @@ def test_S_from_closed_form_rotations_keeps_sign_radius_and_mean_removal(tmp_pat
     definition of S on the pinion's pitch circle, S = r_p phi_p - r_g phi_g = a_p + a_g
     + const, positive when the pinion leads (rotor/gear.py: S_p - S_g).
 
-    `measure` (coupling/measure.py, pickups.py) must give, where S is known, exactly
+    `measure` (coupling/experiment/measure.py, pickups.py) must give, where S is known, exactly
     S - mean(S over the known samples) (the default), or that plus --reference-m: no
     error mean is removed before comparing, so the convention is pinned. Tolerances: the
     largest error under 0.5 um, half of what a 1 % scale error of S would make (its
@@ -381,7 +381,7 @@ def test_pickup_keys_are_checked(table, key):
     """[output.pickups] with a mesh, a file, a noise or a sensor that is not there: a
     scene error naming the key."""
     from coupling.errors import SceneError
-    from coupling.scene import builtin_scenes, parse_scene
+    from coupling.scene.spec import builtin_scenes, parse_scene
 
     text = builtin_scenes()["grinder-rigid"].read_text() + "\n[output.pickups]\n" + table + "\n"
     with pytest.raises(SceneError, match=key.replace(".", r"\.")):

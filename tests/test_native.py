@@ -1,7 +1,7 @@
 """The native kernel (rotor/kernel, rotor/native.py) against the Python engine.
 
 Reference: the Python engine (rotor.integrators.integrate with NewmarkStepper and
-coupling.results.Recorder), run on the same scenes. Tolerance: every recorded signal
+coupling.run.results.Recorder), run on the same scenes. Tolerance: every recorded signal
 within 1e-9 of its peak, identical time grids, step, halving and factorization counts,
 iteration counts equal (native-exact) or apart by one at round-off-decided steps only
 (native, at most 1 % of the steps), and the same failure message word for word for a run
@@ -46,8 +46,8 @@ import numpy as np
 import pytest
 
 from coupling.errors import GearsRunError
-from coupling.run import simulate
-from coupling.scene import load_scene
+from coupling.run.simulate import simulate
+from coupling.scene.spec import load_scene
 from rotor import native
 
 from .test_coupled import grinder_housing
@@ -297,7 +297,7 @@ def test_what_the_kernel_does_not_run_falls_back_to_python_and_says_why():
 def test_prepare_refuses_an_unknown_motor_law():
     """A Motor whose T0 is an arbitrary Python callable cannot be compiled: refused by
     name, not run wrongly."""
-    from coupling.build import build_rotor
+    from coupling.scene.build import build_rotor
 
     model = build_rotor(load_scene("gear-pair"))
     motor_el = next(e for e in model.nonlinear if type(e).__name__ == "_MotorTorque")
@@ -309,8 +309,8 @@ def test_prepare_refuses_an_unknown_motor_law():
 def test_both_linear_solvers_give_the_same_run():
     """The Woodbury solver (base LU + rank-one terms) and the dense LU per state give the
     same coupled run to round-off, and the same counts."""
-    from coupling.build import build_rotor
-    from coupling.run import probes_of
+    from coupling.scene.build import build_rotor
+    from coupling.run.simulate import probes_of
 
     scene, modes = grinder_housing(3.0)
     model = build_rotor(scene, modes)
@@ -332,10 +332,10 @@ def test_cli_run_native_says_which_engine_ran(tmp_path):
     and `--engine python` with "python"."""
     import json
 
-    from coupling.cli import main
+    from coupling.cli.commands import main
 
     scene_file = tmp_path / "pair.toml"
-    text = (ROOT / "coupling" / "scenes" / "gear-pair.toml").read_text()
+    text = (ROOT / "coupling" / "scene" / "builtin" / "gear-pair.toml").read_text()
     scene_file.write_text(text.replace("t_end_s = 0.5", "t_end_s = 0.002"))
     for engine in ("native", "python"):
         out = tmp_path / engine
@@ -349,7 +349,7 @@ def test_gears_bench_quick_writes_the_figures(tmp_path):
     with the five figures of the issue and bench.md with its table; nothing is timed here."""
     import json
 
-    from coupling.cli import main
+    from coupling.cli.commands import main
 
     assert main(["bench", "-o", str(tmp_path), "--quick", "--repeats", "1"]) == 0
     report = json.loads((tmp_path / "bench.json").read_text())

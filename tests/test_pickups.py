@@ -1,11 +1,11 @@
-"""Pickup signals: synthesis, tooth-pass angles and their repairs (coupling.pickups)."""
+"""Pickup signals: synthesis, tooth-pass angles and their repairs (coupling.experiment.pickups)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from coupling.errors import GearsInputError
-from coupling.pickups import pickup_angle, relative_displacement, synthesize
+from coupling.experiment.pickups import pickup_angle, relative_displacement, synthesize
 
 TEETH, OMEGA, FS = 14, 1200.0, 200e3          # teeth, rad/s, Hz (about 70 samples a tooth)
 
@@ -141,7 +141,7 @@ def test_a_reversal_is_reported_never_a_silently_wrong_S(tmp_path):
     hand out that S as good: it warns (exit code 1) that S travels over 0.9 of a tooth
     pitch (a tooth counted more or less), or that tooth periods are one-sided, at a time
     within 5 ms of the reversal (40 to 45 ms)."""
-    from coupling.cli import main
+    from coupling.cli.commands import main
 
     t = np.arange(0.0, 0.1, 1.0 / FS)
     back = 1.3 * 2 * np.pi / TEETH
@@ -301,7 +301,7 @@ def test_a_waveform_that_is_no_sine_is_not_read_as_one():
 def test_pickup_files_that_are_not_what_they_should_be(tmp_path, content, match):
     """Bad pickup files: an error that names the file and what was expected, never a
     traceback."""
-    from coupling.pickups import read_signals
+    from coupling.experiment.pickups import read_signals
 
     path = tmp_path / "signals.csv"
     path.write_text(content)
@@ -316,7 +316,7 @@ def test_a_data_loggers_layouts_and_the_mistakes_made_with_them(tmp_path):
     for a WAV or channels for a CSV, are errors naming the file."""
     from scipy.io import wavfile
 
-    from coupling.pickups import read_signals
+    from coupling.experiment.pickups import read_signals
 
     rows = "".join(f"{k * 1e-5}\t{k}\t{-k}\n" for k in range(20))
     (tmp_path / "bom.csv").write_text("\ufefftime_s,pinion_V,gear_V\n"
@@ -337,7 +337,7 @@ def test_a_data_loggers_layouts_and_the_mistakes_made_with_them(tmp_path):
 
 
 def test_a_wav_that_is_no_wav_and_a_time_that_is_nan(tmp_path):
-    from coupling.pickups import read_signals
+    from coupling.experiment.pickups import read_signals
 
     (tmp_path / "x.wav").write_bytes(b"not a riff file at all")
     with pytest.raises(GearsInputError, match="x.wav: expected a WAV file"):

@@ -17,13 +17,13 @@ import h5py
 import numpy as np
 import pytest
 
-from coupling.build import build_rotor
-from coupling.cli import main
+from coupling.scene.build import build_rotor
+from coupling.cli.commands import main
 from coupling.errors import GearsInputError
-from coupling.results import Result, read_h5, write_h5
-from coupling.run import run_scene, simulate
-from coupling.run_export import export_run, frame_times, window_within
-from coupling.scene import load_scene
+from coupling.run.results import Result, read_h5, write_h5
+from coupling.run.simulate import run_scene, simulate
+from coupling.run.paraview import export_run, frame_times, window_within
+from coupling.scene.spec import load_scene
 from housing.modes_file import write_modes
 
 from .isolation import pvbatch_command

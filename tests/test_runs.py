@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from coupling.errors import GearsRunError
-from coupling.run import run_scene
-from coupling.scene import load_scene, resolve_scene_path
+from coupling.run.simulate import run_scene
+from coupling.scene.spec import load_scene, resolve_scene_path
 
 from .isolation import run_without_fenicsx
 
@@ -28,8 +28,8 @@ def test_rotor_only_scene_runs_with_fenicsx_unimportable(tmp_path):
     grinder-rigid model still builds and steps."""
     done = run_without_fenicsx(f"""
         import dataclasses
-        from coupling.scene import load_scene
-        from coupling.run import run_scene, simulate
+        from coupling.scene.spec import load_scene
+        from coupling.run.simulate import run_scene, simulate
         s = load_scene('gear-pair')
         s = dataclasses.replace(s, solver=dataclasses.replace(s.solver, t_end_s=0.01))
         out = run_scene(s, {str(tmp_path)!r})
@@ -95,7 +95,7 @@ def test_grinder_no_load_speed_is_where_the_model_torques_balance():
 
     from scipy.optimize import brentq
 
-    from coupling.build import build_rotor
+    from coupling.scene.build import build_rotor
 
     scene = load_scene("grinder-rigid")
     mo = scene.motor
@@ -139,7 +139,7 @@ def test_probe_between_beam_nodes_gets_its_own_node(tmp_path):
 def test_probe_names_that_would_clash_are_rejected(name):
     import dataclasses
 
-    from coupling.build import build_rotor
+    from coupling.scene.build import build_rotor
     from coupling.errors import SceneError
 
     scene = load_scene("grinder-rigid")
@@ -167,8 +167,8 @@ def test_each_scheme_is_selectable_in_the_scene(scheme, extra, tmp_path):
     test_schemes and test_gear_impact)."""
     import dataclasses
 
-    from coupling.run import simulate
-    from coupling.scene import parse_scene
+    from coupling.run.simulate import simulate
+    from coupling.scene.spec import parse_scene
 
     text = resolve_scene_path("gear-pair").read_text()
     text = text.replace("[solver]\n", f"[solver]\nscheme = \"{scheme}\"\n{extra}")

@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from coupling.build import build_rotor
-from coupling.ivp_reference import integrate_ivp
+from coupling.scene.build import build_rotor
+from coupling.studies.ivp_reference import integrate_ivp
 from coupling.modal_housing import housing_block
-from coupling.scene import load_scene
+from coupling.scene.spec import load_scene
 from rotor.elements import Bearing, Disk, Loss, Motor, Nonlinear, linear_motor_law
 from rotor.gear import GearImpact
 from rotor.integrators import IntegrationError, NewmarkStepper, StepFailure, integrate
@@ -409,7 +409,7 @@ def test_gear_pair_with_backlash_converges_to_fine_newmark_through_impacts(
 
 def test_fine_newmark_gear_pair_reference_agrees_with_solve_ivp(gear_pair_reference):
     """Reference: scipy's DOP853 with the contact switches as terminal events and each
-    regime held between them (coupling/ivp_reference.py; it shares nothing with the
+    regime held between them (coupling/studies/ivp_reference.py; it shares nothing with the
     Newmark steppers but the model's force laws), at rtol 1e-12, on the fixture's 1 us
     grid over the same 15 ms. The fine Newmark reference that the scheme test above
     measures against agrees with it within 5e-7 B0 (measured 3.9e-7 B0, 0.11 um: 0.2 %

@@ -1,4 +1,4 @@
-"""The stability study (coupling.stability_study): its outcomes, its files, and the physics
+"""The stability study (coupling.studies.stability): its outcomes, its files, and the physics
 it can check cheaply.
 
 The quick study runs once per module, with Newmark only (about 10-20 s). Test-only cases
@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from coupling import stability_study as st
+from coupling.studies import stability as st
 from rotor.elements import Nonlinear
 
 QUICK_NEWMARK_FINDINGS: dict = {

@@ -68,7 +68,7 @@ import h5py
 import numpy as np
 import pytest
 
-from coupling.scene import load_scene
+from coupling.scene.spec import load_scene
 from housing.modes_file import read_modes
 
 from .test_native import kernel  # noqa: F401  (autouse: build/'s kernel, or one built here)
@@ -121,9 +121,9 @@ def figures_from_h5(path: Path, steady_window_s: float = STEADY_WINDOW_S) -> dic
 
 
 def run_to_folder(scene, out: Path, modes=None) -> dict:
-    """`gears run` of ``scene`` into ``out`` (coupling.run.run_scene, native engine, no
+    """`gears run` of ``scene`` into ``out`` (coupling.run.simulate.run_scene, native engine, no
     plots or ParaView files), its housing modes from ``modes`` when given; summary.json."""
-    import coupling.run as run
+    import coupling.run.simulate as run
 
     scene = dataclasses.replace(scene, output=dataclasses.replace(
         scene.output, plots=False, paraview=False, state_interval_s=0.0))

@@ -16,7 +16,7 @@ import dataclasses
 from pathlib import Path
 from typing import Callable
 
-from .scene import PickupSpec, Scene
+from coupling.scene.spec import PickupSpec, Scene
 
 # The product's parameters against the model's: factors on the scene's values.
 PERTURBATION = {"contact_stiffness": 1.2, "fan_loss": 1.5, "stall_torque": 0.95}
@@ -26,7 +26,7 @@ def perturbed(scene: Scene, factors: dict) -> Scene:
     """The scene with its first mesh's contact stiffness, the quadratic loss named 'fan'
     and the motor's stall torque multiplied by ``factors`` (keys as in PERTURBATION); a
     factor the scene has nothing to apply to is an error (the report would claim it)."""
-    from .errors import GearsInputError
+    from coupling.errors import GearsInputError
 
     if factors.get("fan_loss", 1.0) != 1.0 and not any(
             l.name == "fan" and l.kind == "quadratic" for l in scene.losses):
@@ -56,9 +56,9 @@ def contrast_study(scene: Scene, out_dir, noise_v: float = 0.01, sample_rate_hz:
     """Run the model and the perturbed product, measure the product's pickups, compare;
     write report.md. Returns {"compare": metrics, "loop": metrics, "measure": report}.
     ``progress(t_end)`` makes the runs' progress reporter (as `gears run` shows it)."""
-    from .compare import compare
-    from .measure import mesh_info_from_json, measure
-    from .run import run_scene
+    from coupling.experiment.compare import compare
+    from coupling.experiment.measure import mesh_info_from_json, measure
+    from coupling.run.simulate import run_scene
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

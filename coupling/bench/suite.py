@@ -7,14 +7,14 @@ time loop unless said otherwise):
 1. **Accuracy ladder** (the accuracy study's ``grinder`` problem: grinder-rigid with
    sinusoidal pitch errors, 20 ms through the first impacts): the native Newmark at
    dt = 40, 20, 10, 5, 2.5 us against a tight solve_ivp reference (DOP853, rtol 1e-10,
-   events; coupling.ivp_reference), whose agreement with a fine native run (dt = 0.31 us)
+   events; coupling.studies.ivp_reference), whose agreement with a fine native run (dt = 0.31 us)
    is reported. The recommended dt is the largest one whose peak impact force is within
    1 % (the study's rule: the fastest run reaching it).
 2. **solve_ivp at the same accuracy**: DOP853 along its tolerance on the same problem; the
    fastest run within the same 1 % of the peak force against the native run at the
    recommended dt: ``speedup_vs_solve_ivp``.
 3. **The coupled grinder 2 s start-up** (the grinder scene with the modes file that
-   coupling.run.housing_modes gives; FEniCSx computes it once) at the recommended dt and at
+   coupling.run.simulate.housing_modes gives; FEniCSx computes it once) at the recommended dt and at
    the scene's dt: wall time of the whole simulate() call and of the loop, us/step,
    iterations/step, and the peak memory (ru_maxrss) of a process that runs only that,
    against one that stops after one step (the difference is what the run itself holds).
@@ -110,7 +110,7 @@ def _native_trace(model, t_end, dt, rtol=1e-10):
     """The accuracy study's Trace of a native run (every step), and the run's loop wall."""
     from rotor.gear import GearImpact
 
-    from .accuracy_study import Trace
+    from coupling.studies.accuracy import Trace
 
     gear = next(e for e in model.nonlinear if isinstance(e, GearImpact))
     plan = native.prepare(model, probes=[("S_rot_m", gear.w_S, "displacement")], rtol=rtol,
@@ -124,7 +124,7 @@ def _native_trace(model, t_end, dt, rtol=1e-10):
 
 
 def accuracy(quick: bool, repeats: int, say) -> dict:
-    from .accuracy_study import _errors, ivp_trace, onsets, problems
+    from coupling.studies.accuracy import _errors, ivp_trace, onsets, problems
 
     p = next(x for x in problems(quick=False) if x.name == "grinder")
     t_end = 0.005 if quick else p.t_end
@@ -198,8 +198,8 @@ def _child(spec: dict) -> dict:
     """One run in this (fresh) process; what bench.py's parent reads back."""
     from housing.modes_file import read_modes
 
-    from .run import simulate
-    from .scene import load_scene
+    from coupling.run.simulate import simulate
+    from coupling.scene.spec import load_scene
 
     scene = load_scene("grinder")
     scene = _short(scene, spec["t_end"], spec["dt"])
@@ -232,9 +232,9 @@ def _peak_rss_MB() -> float:
 
 def _in_child(spec: dict) -> dict:
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[2]),
                                          env.get("PYTHONPATH", "")])
-    out = subprocess.run([sys.executable, "-m", "coupling.bench", json.dumps(spec)],
+    out = subprocess.run([sys.executable, "-m", "coupling.bench.suite", json.dumps(spec)],
                          capture_output=True, text=True, env=env, check=False)
     if out.returncode != 0:
         raise RuntimeError(f"gears bench: the child run failed: {out.stderr[-2000:]}")
@@ -261,7 +261,7 @@ def startup(modes_file, dt: float, t_end: float, repeats: int, n_modes: int, say
 
 # -------------------------------------------------------------- 4: against Python
 def against_python(scene, modes, window: float, repeats: int, say) -> dict:
-    from .run import simulate
+    from coupling.run.simulate import simulate
 
     sc = _short(scene, window)
     per, results = {}, {}
@@ -316,7 +316,7 @@ def linear_rotor(speed: float = 300.0):
 
 
 def linear_rotor_bench(quick: bool, repeats: int, say) -> dict:
-    from coupling.results import Recorder
+    from coupling.run.results import Recorder
     from rotor.integrators import NewmarkStepper, integrate
 
     model = linear_rotor()
@@ -339,8 +339,8 @@ def _us(stats):
 
 # ------------------------------------------------------------------------ 6: scaling
 def scaling(quick: bool, repeats: int, say) -> dict:
-    from .build import build_rotor
-    from .scene import load_scene
+    from coupling.scene.build import build_rotor
+    from coupling.scene.spec import load_scene
 
     elements = (10, 40) if quick else (10, 25, 50, 100, 200, 400)
     modes_n = (10, 40) if quick else (10, 25, 50, 100, 200, 400)
@@ -381,14 +381,14 @@ def _line(r):
 # ------------------------------------------------------------------------- the run
 def run_bench(out: Path, repeats: int = 3, quick: bool = False, python_window_s: float = 0.05,
               say: Callable[[str], None] = print) -> list[Path]:
-    from .run import housing_modes, modes_path
-    from .scene import load_scene
+    from coupling.run.simulate import housing_modes, modes_path
+    from coupling.scene.spec import load_scene
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ok, why = native.available()
     if not ok:
-        from .errors import GearsRunError
+        from coupling.errors import GearsRunError
 
         raise GearsRunError(f"gears bench: {why}")
     t0 = time.perf_counter()

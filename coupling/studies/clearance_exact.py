@@ -1,5 +1,5 @@
 """Exact piecewise solution of the clearance (backlash) oscillator: the reference of the
-accuracy study (coupling.accuracy_study) and of the tests.
+accuracy study (coupling.studies.accuracy) and of the tests.
 
 A relative coordinate S between stops at +-B, contact spring with natural frequency omega
 and contact-only damping ratio zeta (validation.md). Every regime is linear, so each piece

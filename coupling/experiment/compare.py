@@ -27,9 +27,9 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .errors import GearsInputError
-from .plots import _axes, _pyplot      # one look for all the PNGs
-from .results import read_h5
+from coupling.errors import GearsInputError
+from coupling.run.plots import _axes, _pyplot      # one look for all the PNGs
+from coupling.run.results import read_h5
 
 HYSTERESIS_OVER_B0 = 0.01     # h / B0: above a measured S's noise, far below a contact's travel
 ZOOM_S = 0.02                 # length of the zoomed S plot [s]: a few rattle periods

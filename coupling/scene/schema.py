@@ -15,7 +15,7 @@ import typing
 import warnings
 from typing import Any
 
-from .errors import SceneError, SceneWarning
+from coupling.errors import SceneError, SceneWarning
 
 Vec3 = tuple[float, float, float]
 

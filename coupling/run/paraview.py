@@ -27,7 +27,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .errors import GearsInputError
+from coupling.errors import GearsInputError
 
 log = logging.getLogger(__name__)
 

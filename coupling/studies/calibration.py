@@ -17,7 +17,7 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from .scene import Scene
+from coupling.scene.spec import Scene
 
 PAPER_PEAK_N, PAPER_STEADY_N = 240.0, 30.0
 
@@ -43,8 +43,8 @@ def _run_case(args):
     scene, T_s, loss, c, modes_file = args
     from housing.modes_file import read_modes
 
-    from .results import summarize
-    from .run import simulate
+    from coupling.run.results import summarize
+    from coupling.run.simulate import simulate
 
     case = with_parameters(scene, T_s, loss, c)
     case = dataclasses.replace(case, output=dataclasses.replace(case.output, state_interval_s=0.0))

@@ -13,11 +13,11 @@ from typing import Callable, Optional
 
 from rotor.integrators import SCHEMES, IntegrationError, integrate
 
-from .build import build_rotor
-from .errors import GearsInputError, GearsRunError
-from .partitioned import RELAXATIONS, PartitionedStepper
-from .results import Recorder, Result, layout_description, summarize, write_h5, write_summary
-from .scene import Scene
+from coupling.scene.build import build_rotor
+from coupling.errors import GearsInputError, GearsRunError
+from coupling.partitioned import RELAXATIONS, PartitionedStepper
+from coupling.run.results import Recorder, Result, layout_description, summarize, write_h5, write_summary
+from coupling.scene.spec import Scene
 
 log = logging.getLogger(__name__)
 
@@ -31,11 +31,11 @@ class RunOutput:
 
 def probes_of(scene: Scene, model):
     """The rows both engines record besides the elements' signals: the scene's probes, and
-    the member rotations that synthetic pickups need (coupling.pickups)."""
+    the member rotations that synthetic pickups need (coupling.experiment.pickups)."""
     rows = [(p.name, model.layout.local_dof_row(p.shaft, p.position_m, p.dof), p.quantity)
             for p in scene.output.probes]
     if scene.output.pickups is not None:
-        from .pickups import rotation_probes
+        from coupling.experiment.pickups import rotation_probes
 
         rows += rotation_probes(gear_impact(model, scene.output.pickups.gear))
     return rows
@@ -85,7 +85,7 @@ def modes_path(scene: Scene, cache_dir: Path) -> Path:
 def housing_modes(scene: Scene, cache_dir: Path, say: Callable[[str], None] = tell):
     """The scene's housing modes: the cached modes file when it is current, else computed
     (FEniCSx) and cached, saying why (coupling.housing_source.ensure_modes)."""
-    from .housing_source import ensure_modes, modes_request
+    from coupling.housing_source import ensure_modes, modes_request
 
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
@@ -178,7 +178,7 @@ def engine_name(plan) -> str:
 
 class NativeRecorder:
     """The Recorder's part for the native engine: runs a plan, keeps what the kernel
-    recorded, and gives the same Result as coupling.results.Recorder."""
+    recorded, and gives the same Result as coupling.run.results.Recorder."""
 
     def __init__(self, model):
         self.model, self.recording = model, None
@@ -236,18 +236,18 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
         summary.setdefault("coupling", scene.housing.coupling)
     files = [out_dir / "result.h5", out_dir / "summary.json"]
     if scene.output.pickups is not None and len(result.t) > 3:
-        from .pickups import add_seen_S
+        from coupling.experiment.pickups import add_seen_S
 
         add_seen_S(scene, result)
     write_h5(result, files[0])
     write_summary(summary, files[1])
     if (scene.output.plots if plots is None else plots) and len(result.t) > 1:
-        from .plots import write_plots
+        from coupling.run.plots import write_plots
 
         gears = {g.name: g.backlash_m for g in scene.gears}
         files += write_plots(result, gears, out_dir, scene.output.zoom_window_s)
     if scene.output.paraview and result.states:
-        from .run_export import export_run, window_within
+        from coupling.run.paraview import export_run, window_within
 
         o = scene.output
         window, note = window_within(o.paraview_window_s or o.zoom_window_s,
@@ -260,7 +260,7 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
         except GearsInputError as exc:          # the run's own files are written already
             say(f"the ParaView files of the run were not written: {exc}")
     if scene.output.pickups is not None and len(result.t) > 3:
-        from .pickups import write_run_pickups
+        from coupling.experiment.pickups import write_run_pickups
 
         files += write_run_pickups(scene, result, out_dir, say)
     if failure is not None:

@@ -4,13 +4,13 @@ A ladder of problems with trustworthy references:
 
 - ``clearance``: the one-DOF clearance oscillator (two inertias on a spur mesh with
   backlash, contact damping ratio 0.1), against its exact piecewise solution
-  (coupling.clearance_exact);
+  (coupling.studies.clearance_exact);
 - ``gear-pair``: the built-in torsional gear pair through its first impacts;
 - ``grinder``: the grinder rotor on grounded bearings (``grinder-rigid``) through its first
   impacts.
 
 For the last two the reference is a very fine event-located Newmark run, confirmed by an
-independent method (coupling.ivp_reference: scipy's solve_ivp with events, tight
+independent method (coupling.studies.ivp_reference: scipy's solve_ivp with events, tight
 tolerance); the agreement of the two is part of the report. For each problem, scheme and
 dt: the largest error of S over B0 (S without its pitch-error term, which jumps once per
 revolution), the error of the peak impact force, the largest error
@@ -37,8 +37,8 @@ from rotor.integrators import SCHEMES, integrate
 from rotor.model import assemble
 from rotor.shaft import Shaft
 
-from .clearance_exact import evaluate, exact_clearance
-from .ivp_reference import integrate_ivp
+from coupling.studies.clearance_exact import evaluate, exact_clearance
+from coupling.studies.ivp_reference import integrate_ivp
 
 # The clearance oscillator: the grinder's pair (module 1 mm, 14/35), torsion only.
 R_P, R_G = 0.007, 0.0175            # pitch radii [m]
@@ -147,8 +147,8 @@ def _clearance_exact(model):
 
 
 def problems(quick: bool = False) -> list[Problem]:
-    from .build import build_rotor
-    from .scene import load_scene
+    from coupling.scene.build import build_rotor
+    from coupling.scene.spec import load_scene
 
     T = math.pi / mesh_omega()                        # contact duration [s]
     t_clear = 6 * (T + 2 * CLEARANCE_B0 / CLEARANCE_V0)

@@ -23,10 +23,10 @@ from typing import Callable
 
 import numpy as np
 
-from .housing_source import ensure_modes, modes_request
-from .modal_housing import select_modes
-from .run import simulate, tell
-from .scene import Scene
+from coupling.housing_source import ensure_modes, modes_request
+from coupling.modal_housing import select_modes
+from coupling.run.simulate import simulate, tell
+from coupling.scene.spec import Scene
 
 
 def case_figures(result, t_from: float) -> dict:

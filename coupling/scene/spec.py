@@ -18,8 +18,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Optional
 
-from .errors import SceneError
-from .schema import Vec3, build, check_integers, key
+from coupling.errors import SceneError
+from coupling.scene.schema import Vec3, build, check_integers, key
 
 _POSITIVE = dict(gt=0.0)
 MAX_STEPS = 1e12          # more time steps than any run can take: dt_s is surely wrong
@@ -386,7 +386,7 @@ class ProbeSpec:
 @dataclass(frozen=True)
 class PickupSpec:
     """Synthetic magnetic pickups facing a mesh's pinion and gear (the paper's contrast
-    experiment): written as the signals the simulated motion would give (coupling.pickups)."""
+    experiment): written as the signals the simulated motion would give (coupling.experiment.pickups)."""
 
     gear: str = key("name of the gear mesh whose pinion and gear the pickups face")
     sample_rate_Hz: float = key("sample rate of the pickup signals", unit="Hz",
@@ -550,7 +550,7 @@ def _check_references(scene: Scene, file: str) -> None:
 
 def builtin_scenes() -> dict[str, Path]:
     """The scenes shipped with GEARS, by name."""
-    folder = resources.files("coupling") / "scenes"
+    folder = resources.files("coupling.scene") / "builtin"
     return {p.name[:-5]: Path(str(p)) for p in folder.iterdir() if p.name.endswith(".toml")}
 
 

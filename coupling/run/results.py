@@ -4,7 +4,7 @@
 ``<gear>_impact_force_N``, ``speed_<shaft>_rad_per_s``, ``bearing_<name>_axial_N``, ...),
 each with a ``unit`` attribute; the unit is also the name's suffix. Any HDF5 tool opens it.
 
-For the ParaView export of a run (coupling.run_export) the file may also hold:
+For the ParaView export of a run (coupling.run.paraview) the file may also hold:
 
 - group ``state``: ``time_s`` (n,) and ``q`` (n, n_dof), the whole displacement vector
   every ``output.state_interval_s`` [m, rad; modal coordinates in m sqrt(kg)], and

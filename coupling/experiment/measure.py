@@ -20,8 +20,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .errors import GearsInputError
-from .pickups import (DISTORTION_LIMIT, PickupAngle, describe_intervals, pickup_angle,
+from coupling.errors import GearsInputError
+from coupling.experiment.pickups import (DISTORTION_LIMIT, PickupAngle, describe_intervals, pickup_angle,
                       read_signals, relative_displacement)
 
 
@@ -200,7 +200,7 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
         "warnings": warnings,
         "method": "tooth passes (upward zero crossings with hysteresis, cubic root fit), "
                   "dropped/doubled pulses repaired when unambiguous, the angle between "
-                  "passes from the waveform's phase (coupling.pickups)",
+                  "passes from the waveform's phase (coupling.experiment.pickups)",
     }
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -235,7 +235,7 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
 
 
 def _plots(t, S, pinion, gear, info: MeshInfo, out_dir: Path) -> list[Path]:
-    from .plots import _axes, _pyplot
+    from coupling.run.plots import _axes, _pyplot
 
     plt = _pyplot()
     files = []

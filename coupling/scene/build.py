@@ -11,8 +11,8 @@ from rotor.gear import GearGeometryError, GearPair, PitchError
 from rotor.model import RotorModel, assemble
 from rotor.shaft import Shaft
 
-from .errors import SceneError
-from .scene import GearSpec, Scene
+from coupling.errors import SceneError
+from coupling.scene.spec import GearSpec, Scene
 
 
 def build_shafts(scene: Scene) -> list[Shaft]:
@@ -85,7 +85,7 @@ def build_rotor(scene: Scene, modes=None) -> RotorModel:
     probes = [(p.shaft, p.position_m) for p in scene.output.probes]
     block = None
     if modes is not None:
-        from .modal_housing import housed_seats, housing_block
+        from coupling.modal_housing import housed_seats, housing_block
 
         seats = housed_seats(elements)
         missing = [s for s in seats if s not in modes.seat_names]
@@ -105,7 +105,7 @@ def build_rotor(scene: Scene, modes=None) -> RotorModel:
     model = assemble(shafts, elements, torsion_only=torsion_only, extra_stations=probes,
                      block=block)
     if modes is not None:
-        from .modal_housing import add_sensors
+        from coupling.modal_housing import add_sensors
 
         add_sensors(model, modes)
         if scene.housing is not None and scene.housing.motor_reaction:
@@ -121,7 +121,7 @@ def build_rotor(scene: Scene, modes=None) -> RotorModel:
 def add_motor_reaction(scene: Scene, model: RotorModel, modes, elements) -> None:
     """Put the reaction of the motor torque on the stator (housing.stator), about the
     motor shaft's axis (coupling.modal_housing.MotorReaction)."""
-    from .modal_housing import MotorReaction, stator_rotation_row
+    from coupling.modal_housing import MotorReaction, stator_rotation_row
 
     motor = next(e for e in elements if isinstance(e, Motor))
     stator = next(m for m in scene.housing.added_masses if m.name == scene.housing.stator)

@@ -51,11 +51,11 @@ from rotor.integrators.base import EnergyAudit
 from rotor.model import assemble
 from rotor.shaft import Shaft
 
-from .build import build_rotor
-from .errors import GearsError, GearsInputError
-from .modal_housing import housing_block
-from .partitioned import RELAXATIONS, PartitionedStepper
-from .scene import load_scene
+from coupling.scene.build import build_rotor
+from coupling.errors import GearsError, GearsInputError
+from coupling.modal_housing import housing_block
+from coupling.partitioned import RELAXATIONS, PartitionedStepper
+from coupling.scene.spec import load_scene
 
 CLEAR, OK = "failed-clearly", "ok"
 NOT_DEFECTS = (OK, CLEAR)

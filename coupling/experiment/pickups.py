@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import GearsInputError
+from coupling.errors import GearsInputError
 
 PASSES = 2                         # phase estimates: the 2nd follows speed changes in a tooth
 MIN_SAMPLES_PER_TOOTH = 8          # below this, crossing times are not trustworthy
@@ -796,7 +796,7 @@ def read_signals(path, columns=None, channels=None) -> dict:
 
 
 def _pair(scene, gear: str):
-    from .build import build_elements
+    from coupling.scene.build import build_elements
 
     return next(e for e in build_elements(scene) if getattr(e, "name", None) == gear
                 and hasattr(e, "pinion_teeth"))

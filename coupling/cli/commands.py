@@ -13,7 +13,7 @@ import time
 import warnings
 from pathlib import Path
 
-from .errors import GearsError, GearsInputError, GearsRunError, SceneWarning
+from coupling.errors import GearsError, GearsInputError, GearsRunError, SceneWarning
 
 log = logging.getLogger("gears")
 
@@ -39,11 +39,11 @@ def _progress(t_end):
 
 # ----------------------------------------------------------------------------- check
 def cmd_check(args) -> int:
-    from .scene import load_scene
+    from coupling.scene.spec import load_scene
 
     if args.keys:
-        from .schema import documented_keys
-        from .scene import Scene
+        from coupling.scene.schema import documented_keys
+        from coupling.scene.spec import Scene
 
         for path, kind, doc in documented_keys(Scene):
             if not path.endswith("source"):
@@ -58,7 +58,7 @@ def cmd_check(args) -> int:
 
 def describe_scene(scene) -> str:
     """What the model of a scene contains and what it leaves out."""
-    from .build import build_rotor
+    from coupling.scene.build import build_rotor
 
     model = build_rotor(scene)
     lay = model.layout
@@ -136,8 +136,8 @@ def describe_scene(scene) -> str:
 
 # ------------------------------------------------------------------------------- run
 def cmd_run(args) -> int:
-    from .run import run_scene
-    from .scene import load_scene
+    from coupling.run.simulate import run_scene
+    from coupling.scene.spec import load_scene
 
     scene = load_scene(args.scene)
     out = Path(args.output or Path("results") / scene.name)
@@ -190,8 +190,8 @@ def quick_demo_scene(scene):
 
 
 def cmd_demo(args) -> int:
-    from .run import run_scene
-    from .scene import load_scene
+    from coupling.run.simulate import run_scene
+    from coupling.scene.spec import load_scene
 
     t0 = time.perf_counter()
     scene = load_scene("grinder")
@@ -208,8 +208,8 @@ def cmd_demo(args) -> int:
              f"{q['n_modes']} modes, {q['t_end_s']:g} s of the start-up, {frames} ParaView "
              f"frames; `gears demo` runs the 2 s start-up")
     _say(describe_scene(scene))
-    from .housing_source import modes_request, stale_reason
-    from .run import modes_path
+    from coupling.housing_source import modes_request, stale_reason
+    from coupling.run.simulate import modes_path
 
     cached = modes_path(scene, out)
     if (out.is_dir() and cached.is_file()
@@ -239,14 +239,14 @@ def _mesh_info(args):
     the signals; options given override either (and alone must give all four)."""
     from dataclasses import replace
 
-    from .measure import MeshInfo, mesh_info_from_json, mesh_info_from_scene
+    from coupling.experiment.measure import MeshInfo, mesh_info_from_json, mesh_info_from_scene
 
     given = {k: getattr(args, k) for k in ("pinion_teeth", "gear_teeth", "pinion_radius_m",
                                            "gear_radius_m", "backlash_m")
              if getattr(args, k) is not None}
     sidecar = Path(args.signals).parent / "pickups.json"
     if args.scene:
-        from .scene import load_scene
+        from coupling.scene.spec import load_scene
 
         info = mesh_info_from_scene(load_scene(args.scene), args.gear)
     elif sidecar.is_file() and not all(k in given for k in ("pinion_teeth", "gear_teeth",
@@ -287,7 +287,7 @@ def _channel_numbers(text: str) -> list[int]:
 
 
 def cmd_measure(args) -> int:
-    from .measure import measure
+    from coupling.experiment.measure import measure
 
     info = _mesh_info(args)
     out = Path(args.output)
@@ -314,7 +314,7 @@ def cmd_measure(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .compare import compare
+    from coupling.experiment.compare import compare
 
     out = Path(args.output)
     m = compare(args.result, args.measured, out, gear=args.gear, backlash_m=args.backlash_m,
@@ -355,7 +355,7 @@ def _mpi_rank() -> int:
 
 
 def cmd_modes(args) -> int:
-    from .housing_source import ensure_modes, modes_request
+    from coupling.housing_source import ensure_modes, modes_request
 
     say = _say if _mpi_rank() == 0 else (lambda *a: None)     # one voice under mpirun
 
@@ -364,7 +364,7 @@ def cmd_modes(args) -> int:
     if Path(source).suffix.lower() in CAD_SUFFIXES:
         request = _cad_request(args)
     else:
-        from .scene import load_scene
+        from coupling.scene.spec import load_scene
 
         scene = load_scene(source)
         if scene.housing is None:
@@ -439,8 +439,8 @@ def cmd_export(args) -> int:
 def _export_run(args) -> int:
     """`gears export run RESULT_DIR`: the run's ParaView files from its result.h5 and the
     modes file it names (attribute ``modes_file``)."""
-    from .results import read_h5
-    from .run_export import export_run, modal_dofs
+    from coupling.run.results import read_h5
+    from coupling.run.paraview import export_run, modal_dofs
 
     run_dir = Path(args.modes)
     h5 = run_dir / "result.h5"
@@ -488,7 +488,7 @@ def cmd_bench(args) -> int:
     import json
 
     if args.what == "engine":
-        from .bench import run_bench
+        from coupling.bench.suite import run_bench
 
         out = Path(args.output)
         _say(f"gears bench: the native engine against Python and solve_ivp; output in {out}/")
@@ -496,8 +496,8 @@ def cmd_bench(args) -> int:
                           python_window_s=args.python_window_s, say=_say)
         _say(f"gears bench: wrote {', '.join(str(f) for f in files)}")
         return 0
-    from .housing_source import modes_request
-    from .scene import load_scene
+    from coupling.housing_source import modes_request
+    from coupling.scene.spec import load_scene
 
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -527,7 +527,7 @@ def cmd_bench(args) -> int:
 
 # ----------------------------------------------------------------------------- study
 def cmd_study(args) -> int:
-    from .scene import load_scene
+    from coupling.scene.spec import load_scene
 
     if args.what in ("accuracy", "stability"):
         return _study_numerics(args)
@@ -545,7 +545,7 @@ def cmd_study(args) -> int:
         raise GearsInputError(f"{scene.source}: housing: expected a [housing] section "
                               f"(gears study {args.what} varies the housing's modes)")
     if args.what == "modes":
-        from .mode_study import markdown_table, study_modes, write_study
+        from coupling.studies.modes import markdown_table, study_modes, write_study
 
         counts = _int_list(args.counts, "--counts")
         _say(f"gears study modes: {scene.name!r}, {', '.join(map(str, counts))} modes, with and "
@@ -554,13 +554,13 @@ def cmd_study(args) -> int:
         files = write_study(study, out)
         _say("\n" + markdown_table(study))
     else:
-        from .calibration import calibrate, write_calibration
+        from coupling.studies.calibration import calibrate, write_calibration
 
         torques = _float_list(args.stall_torques, "--stall-torques")
         coefficients = _float_list(args.coefficients, "--coefficients")
         _say(f"gears study calibrate: {scene.name!r}, T_s in {torques} N m x losses[{args.loss}] "
              f"in {coefficients}, against the paper's 240 N and 30 N; output in {out}/")
-        from .run import housing_modes, modes_path
+        from coupling.run.simulate import housing_modes, modes_path
 
         housing_modes(scene, out, say=_say)
         study = calibrate(scene, torques, args.loss, coefficients,
@@ -574,7 +574,7 @@ def cmd_study(args) -> int:
 
 
 def _study_contrast(scene, out, args) -> int:
-    from .contrast_study import PERTURBATION, contrast_study
+    from coupling.studies.contrast import PERTURBATION, contrast_study
 
     if not scene.gears:
         raise GearsInputError(f"{scene.source}: gears: expected a gear mesh (the pickups "
@@ -610,7 +610,7 @@ def _study_numerics(args) -> int:
     out = Path(args.output or Path("results") / f"study-{args.what}")
     schemes = _chosen(args.schemes, list(SCHEMES), "--schemes")
     if args.what == "accuracy":
-        from .accuracy_study import problems, study, write_report
+        from coupling.studies.accuracy import problems, study, write_report
 
         if args.cases is not None:
             raise GearsInputError("--cases: for `gears study stability`; the accuracy study's "
@@ -626,7 +626,7 @@ def _study_numerics(args) -> int:
                        only=args.scene or None, say=_say)
         files = write_report(result, out)
     else:
-        from .stability_study import CASES, run_stability
+        from coupling.studies.stability import CASES, run_stability
 
         if args.scene:
             raise GearsInputError("gears study stability: takes no scene (it runs its own "
@@ -658,7 +658,7 @@ def _int_list(text: str, option: str) -> list[int]:
 
 # ------------------------------------------------------------------------------ test
 def cmd_test(args) -> int:
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     tests = root / "tests"
     if not tests.is_dir():
         raise GearsInputError(f"gears test: no test suite at {tests} (run it from a clone)")
@@ -672,7 +672,7 @@ def cmd_test(args) -> int:
 
 
 def cmd_scenes(args) -> int:
-    from .scene import builtin_scenes, load_scene
+    from coupling.scene.spec import builtin_scenes, load_scene
 
     for name, path in sorted(builtin_scenes().items()):
         print(f"{name:20s} {load_scene(str(path)).scene.description}")

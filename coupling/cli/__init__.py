@@ -1,0 +1,1 @@
+"""The ``gears`` command line (``commands``)."""
