@@ -16,10 +16,11 @@ from coupling.scene.spec import HousingSpec, Scene
 
 log = logging.getLogger(__name__)
 
-# Built-in CAD: (file stem, generator function in meshes.grinder_housing) per formulation.
-BUILTIN_CAD = {"builtin:grinder": {"solid": ("grinder_housing", "write_grinder_housing_step"),
-                                   "shell": ("grinder_housing_midsurface",
-                                             "write_grinder_housing_midsurface_step")}}
+# Built-in CAD, per formulation: (file stem, geometry builder in meshes.grinder_housing,
+# the dimension of its parts).
+BUILTIN_CAD = {"builtin:grinder": {"solid": ("grinder_housing", "solid_parts", 3),
+                                   "shell": ("grinder_housing_midsurface", "midsurface_parts",
+                                             2)}}
 
 
 def cad_path(scene: Scene, cache_dir: Path) -> Path:
@@ -38,12 +39,14 @@ def cad_path(scene: Scene, cache_dir: Path) -> Path:
         import meshes.grinder_housing as generator
 
         digest = hashlib.sha256(Path(generator.__file__).read_bytes()).hexdigest()[:12]
-        stem, writer = BUILTIN_CAD[h.cad][h.formulation]
+        from housing.step_writer import write_named_step
+
+        stem, builder, dim = BUILTIN_CAD[h.cad][h.formulation]
         path = Path(cache_dir) / f"{stem}-{digest}.step"
         if not path.exists():
             log.info("generating the built-in housing %s", path)
             partial = path.with_name(f"{path.stem}.{os.getpid()}.partial.step")
-            getattr(generator, writer)(partial)
+            write_named_step(partial, getattr(generator, builder), dim, "grinder-housing")
             os.replace(partial, path)
         return path
     path = Path(h.cad)

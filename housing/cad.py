@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .request import HousingInputError, Seat
+from .errors import HousingInputError
+from .request import Seat
 
 log = logging.getLogger(__name__)
 
@@ -116,7 +117,7 @@ def gmsh_session():
 
 
 @contextlib.contextmanager
-def _quiet_stdout():
+def quiet_stdout():
     """OpenCASCADE's STEP/IGES translators write to file descriptor 1 whatever gmsh's
     General.Terminal says: point fd 1 at /dev/null meanwhile."""
     sys.stdout.flush()
@@ -195,7 +196,7 @@ def _import_occ(path: Path):
     # no unit: its numbers are taken as metres.)
     gmsh.option.setString("Geometry.OCCTargetUnit", "M")
     try:
-        with _quiet_stdout():
+        with quiet_stdout():
             shapes = gmsh.model.occ.importShapes(str(path))
         gmsh.model.occ.synchronize()
     except Exception as exc:
@@ -225,7 +226,7 @@ def _open_geo(path: Path) -> None:
     import gmsh
 
     try:
-        with _quiet_stdout():
+        with quiet_stdout():
             gmsh.open(str(path))
     except Exception as exc:
         raise CadError(f"{path}: gmsh cannot parse it ({exc})") from None

@@ -16,7 +16,7 @@ import numpy as np
 from petsc4py import PETSc
 from slepc4py import SLEPc
 
-from .request import HousingCheckError
+from .errors import HousingCheckError
 
 log = logging.getLogger(__name__)
 

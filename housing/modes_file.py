@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import HousingInputError
+
 FORMAT_VERSION = 1
 
 
@@ -90,7 +92,7 @@ def write_modes(path, data: ModesData) -> None:
         f["mode_shapes"].attrs["axes"] = "mode, point, direction (x, y, z)"
 
 
-class ModesFileError(ValueError):
+class ModesFileError(HousingInputError):
     """A modes file that cannot be read as one."""
 
 

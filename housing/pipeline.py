@@ -30,8 +30,8 @@ from . import fem_compat as fc
 from .cad import MeshedModel, gmsh_session, mesh_cad
 from .eigen import Eigenpairs, participation_factors, solve_modes
 from .modes_file import ModesData
-from .request import (HousingCheckError, HousingInputError, ModesRequest, request_provenance,
-                      require_supported)
+from .errors import HousingCheckError, HousingInputError
+from .request import ModesRequest, request_provenance, require_supported
 from .seats import (DisplacementReader, locate_sensors, residual_flexibility,
                     rigid_translations, seat_weights, sensor_rows)
 from .solid import SolidModel, build_solid

@@ -16,7 +16,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Optional
 
-from coupling.errors import GearsInputError, GearsRunError
+from .errors import HousingInputError, HousingNotImplementedError
 
 log = logging.getLogger(__name__)
 
@@ -26,18 +26,6 @@ PIPELINE_VERSION = 1
 #: Modes computed when a request gives neither ``n_modes`` nor ``f_max_hz`` (rigid included).
 DEFAULT_N_MODES = 20
 FORMULATIONS = ("solid", "shell")
-
-
-class HousingInputError(GearsInputError):
-    """A housing request, CAD file or region name that cannot be used as given."""
-
-
-class HousingNotImplementedError(HousingInputError, NotImplementedError):
-    """A housing feature that GEARS does not have yet."""
-
-
-class HousingCheckError(GearsRunError):
-    """A computed housing model that failed a self-check (rigid-body modes, residuals)."""
 
 
 Vec3 = tuple  # (x, y, z) [m]
@@ -243,7 +231,7 @@ def require_supported(req: ModesRequest) -> None:
 
 
 def from_housing_spec(spec, cad_path) -> ModesRequest:
-    """A request from a scene's housing table: a ``coupling.scene.HousingSpec`` or a dict with
+    """A request from a scene's housing table: a ``coupling.scene.spec.HousingSpec`` or a dict with
     the same keys (``mesh_size_m``, ``seats`` as tables with ``center_m`` ..., see
     ``meshes.grinder_housing`` for the built-in grinder's tables). ``cad_path`` is the CAD
     file to use (a built-in one already generated)."""

@@ -27,7 +27,7 @@ from petsc4py import PETSc
 
 from . import fem_compat as fc
 from .eigen import Eigenpairs
-from .request import HousingCheckError, HousingInputError
+from .errors import HousingCheckError, HousingInputError
 from .solid import SolidModel
 
 log = logging.getLogger(__name__)

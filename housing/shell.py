@@ -40,7 +40,8 @@ from petsc4py import PETSc
 
 from . import fem_compat as fc
 from .cad import MeshedModel
-from .request import HousingInputError, ModesRequest, Support
+from .errors import HousingInputError
+from .request import ModesRequest, Support
 from .solid import _on_segments, add_masses
 
 log = logging.getLogger(__name__)

@@ -16,7 +16,8 @@ from petsc4py import PETSc
 
 from . import fem_compat as fc
 from .cad import MeshedModel
-from .request import HousingInputError, ModesRequest
+from .errors import HousingInputError
+from .request import ModesRequest
 
 log = logging.getLogger(__name__)
 

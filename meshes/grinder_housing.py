@@ -1,4 +1,5 @@
-"""The built-in grinder housing of shared/reference/grinder.md, written as a real STEP file.
+"""The built-in grinder housing of docs/grinder.md, built in gmsh and written as a real STEP
+file by housing.step_writer (this module imports no gmsh: it is handed the model).
 
 Geometry (assumed, of the kind in the paper's Fig. 8), x along the armature, z up the
 spindle, metres in the tables below (the solid is built in millimetres, STEP's unit):
@@ -18,7 +19,7 @@ materials find their volumes by name. The tables below are in scene-key form: a 
 them.
 
 The same housing as a mid-surface model, for the shell formulation
-(:func:`write_grinder_housing_midsurface_step`): every wall is replaced by its mid-surface,
+(:func:`midsurface_parts`): every wall is replaced by its mid-surface,
 and its faces are named 'motor-housing' (2.5 mm, polyamide) and 'gear-head' (3 mm,
 aluminium) in the STEP's product names (:data:`SHELL_MATERIALS` gives the thicknesses):
 
@@ -41,21 +42,15 @@ one line) are conforming.
 """
 from __future__ import annotations
 
-import logging
-import re
-from pathlib import Path
-
-log = logging.getLogger(__name__)
-
 VOLUMES = ("motor-housing", "gear-head")
 #: x of the interface between the two parts [m]
 INTERFACE_X = 0.115
 
 MATERIALS = (
     {"volume": "motor-housing", "youngs_modulus_Pa": 8.0e9, "poisson_ratio": 0.35,
-     "density_kg_per_m3": 1450.0},         # glass-fibre polyamide (grinder.md)
+     "density_kg_per_m3": 1450.0},         # glass-fibre polyamide (docs/grinder.md)
     {"volume": "gear-head", "youngs_modulus_Pa": 71.0e9, "poisson_ratio": 0.33,
-     "density_kg_per_m3": 2700.0},         # die-cast aluminium (grinder.md)
+     "density_kg_per_m3": 2700.0},         # die-cast aluminium (docs/grinder.md)
 )
 
 ADDED_MASSES = (
@@ -87,77 +82,21 @@ SENSORS = (
 )
 
 
-def write_grinder_housing_step(path) -> Path:
-    """Write the grinder housing to ``path`` as STEP (AP214, millimetres); returns the path.
-
-    The file is byte-for-byte the same on every call: the HEADER's time stamp is fixed.
-    """
-    def build(gmsh):
-        motor, gear_head = _build_solids(gmsh.model.occ)
-        gmsh.model.occ.synchronize()
-        return {t: VOLUMES[0] if t == motor else VOLUMES[1]
-                for _, t in gmsh.model.getEntities(3)}
-    path = _write_named_step(path, "grinder_housing", 3, build)
-    log.info("wrote the grinder housing to %s", path)
-    return path
+def solid_parts(model) -> dict:
+    """Build the grinder housing's two solids in the gmsh ``model`` it is given (gmsh's
+    ``gmsh.model``; millimetres, STEP's unit) and return {volume tag: part name}.
+    housing.step_writer writes them as a STEP file."""
+    motor, gear_head = _build_solids(model.occ)
+    model.occ.synchronize()
+    return {t: VOLUMES[0] if t == motor else VOLUMES[1] for _, t in model.getEntities(3)}
 
 
-def write_grinder_housing_midsurface_step(path) -> Path:
-    """Write the grinder housing's mid-surface model (module docstring) to ``path`` as
-    STEP (AP214, millimetres, faces only, each named after its part); returns the path.
-    The file is byte-for-byte the same on every call."""
-    def build(gmsh):
-        names = _build_midsurfaces(gmsh.model.occ)
-        gmsh.model.occ.synchronize()
-        return names
-    path = _write_named_step(path, "grinder_housing_midsurface", 2, build)
-    log.info("wrote the grinder housing's mid-surface model to %s", path)
-    return path
-
-
-def _write_named_step(path, model_name: str, dim: int, build) -> Path:
-    """Write the entities of dimension ``dim`` that ``build(gmsh)`` makes (it returns
-    {tag: part name}) as STEP, each product named after its part."""
-    from housing.cad import gmsh_session
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with gmsh_session() as gmsh:
-        gmsh.model.add(model_name)
-        part = build(gmsh)
-        order = [t for _, t in gmsh.model.getEntities(dim)]
-        tmp = path.with_name(path.name + ".tmp.step")
-        from housing.cad import _quiet_stdout   # OCC's writer talks on fd 1
-
-        # OCC's STEP writer takes the model's unit from a process-wide setting that the last
-        # STEP import left behind (metres, in housing.cad): say millimetres explicitly
-        gmsh.option.setString("Geometry.OCCTargetUnit", "MM")
-        with _quiet_stdout():
-            gmsh.write(str(tmp))
-        gmsh.model.remove()
-    text = tmp.read_text()
-    tmp.unlink()
-    # OCC names the root product '... 1' and the solids (faces) '... 1.<i>' in entity order;
-    # give them the part names, which OCC's reader hands back as the entities' names.
-    names = {str(i + 1): part[t] for i, t in enumerate(order)}
-
-    def rename(m):
-        sub = m.group(2)
-        name = "grinder-housing" if sub is None else names[sub[1:]]
-        return f"PRODUCT('{name}',\n  '{name}'"
-    # (the root's number counts the writes in this process: 1, 2, ...)
-    text, n = re.subn(r"PRODUCT\('(Open CASCADE STEP translator [0-9.]+ [0-9]+)(\.[0-9]+)?',"
-                      r"\s*'[^']*'", rename, text)
-    if n != len(order) + 1:
-        raise RuntimeError(f"unexpected STEP product structure from OCC ({n} products)")
-    # the assembly occurrences are numbered by a process-wide counter too
-    counter = iter(range(1, 100000))
-    text = re.sub(r"NEXT_ASSEMBLY_USAGE_OCCURRENCE\('[0-9]+'",
-                  lambda m: f"NEXT_ASSEMBLY_USAGE_OCCURRENCE('{next(counter)}'", text)
-    text = re.sub(r"FILE_NAME\('[^']*','[^']*'", "FILE_NAME('grinder-housing',"
-                  "'2000-01-01T00:00:00'", text, count=1)
-    path.write_text(text)
-    return path
+def midsurface_parts(model) -> dict:
+    """Build the grinder housing's mid-surface model (module docstring) in the gmsh
+    ``model`` (millimetres, faces only) and return {face tag: part name}."""
+    names = _build_midsurfaces(model)
+    model.occ.synchronize()
+    return names
 
 
 def _build_solids(occ):
@@ -189,9 +128,11 @@ def _build_solids(occ):
     return motor[0][1], head[0][1]
 
 
-def _build_midsurfaces(occ) -> dict:
+def _build_midsurfaces(model) -> dict:
     """The mid-surface faces (OCC tags, fragmented together) -> part name; millimetres."""
     import math
+
+    occ = model.occ
 
     def along_x(x0, x1, r):            # cylinder about the x axis
         c = occ.addCircle(0, 0, 0, r)
@@ -212,9 +153,7 @@ def _build_midsurfaces(occ) -> dict:
     motor = along_x(-3.5, 115, 30.75) + disk_x(-3.5, 30.75) + along_x(-3.5, 9, 13.0)
     box = occ.addBox(115, -34.5, -38.5, 78.5, 69, 73)
     occ.synchronize()
-    import gmsh
-
-    walls = [t for _, t in gmsh.model.getBoundary([(3, box)], oriented=False)]
+    walls = [t for _, t in model.getBoundary([(3, box)], oriented=False)]
     occ.remove([(3, box)])
     head = (walls + along_x(115, 130, 12.5) + along_z(-4, 34.5, 7.5)
             + [occ.addDisk(SPINDLE_X_MM, 0, 8, 7.5, 7.5)] + along_z(-38.5, -20, 16.0))
@@ -240,7 +179,7 @@ def _build_midsurfaces(occ) -> dict:
         raise RuntimeError(f"grinder mid-surface: expected two bores, found {holes}")
     occ.remove([(2, k) for k in holes], recursive=True)
     occ.synchronize()
-    return {t: part[t] for _, t in gmsh.model.getEntities(2)}
+    return {t: part[t] for _, t in model.getEntities(2)}
 
 
 SPINDLE_X_MM = 167.5

@@ -20,8 +20,10 @@ import pytest
 
 from .isolation import run_mpi
 
-from housing.request import (HousingInputError, HousingNotImplementedError, Material,
-                             ModesRequest, Support, from_housing_spec, request_provenance)
+from housing.errors import HousingInputError, HousingNotImplementedError
+from housing.step_writer import write_named_step
+from housing.request import (Material, ModesRequest, Support, from_housing_spec,
+                             request_provenance)
 from meshes import grinder_housing as grinder
 
 REPO = Path(__file__).resolve().parents[1]
@@ -263,7 +265,8 @@ def test_assembled_matrices_give_the_same_modes_with_scipy(tmp_path):
 # ----------------------------------------------------------------------------- grinder
 @pytest.fixture(scope="module")
 def grinder_step(tmp_path_factory) -> Path:
-    return grinder.write_grinder_housing_step(tmp_path_factory.mktemp("cad") / "grinder.step")
+    return write_named_step(tmp_path_factory.mktemp("cad") / "grinder.step", grinder.solid_parts, 3,
+                            "grinder-housing")
 
 
 def grinder_request(step, h=GRINDER_H, n_modes=20):
@@ -281,7 +284,7 @@ def grinder_modes(grinder_step):
 def test_grinder_step_is_deterministic_and_names_its_parts(grinder_step, tmp_path):
     """The built-in STEP is the same file on every write, and its two solids come back
     from OpenCASCADE as 'motor-housing' (x < 0.115 m) and 'gear-head'."""
-    again = grinder.write_grinder_housing_step(tmp_path / "again.step")
+    again = write_named_step(tmp_path / "again.step", grinder.solid_parts, 3, "grinder-housing")
     assert again.read_bytes() == grinder_step.read_bytes()
     from housing.cad import gmsh_session, load_geometry
 

@@ -44,7 +44,8 @@ def test_seat_by_physical_group_equals_the_same_seat_by_geometry(tmp_path):
 
 def test_unknown_seat_group_is_a_clear_error(tmp_path):
     from housing.pipeline import compute_modes
-    from housing.request import HousingInputError, Material, ModesRequest, Seat
+    from housing.errors import HousingInputError
+    from housing.request import Material, ModesRequest, Seat
 
     geo = tube_geo(tmp_path / "tube.geo")
     seat = Seat("s", (0, 0, 0), (0, 0, 1), 0.0, 0.0, group="nope")

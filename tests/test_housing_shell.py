@@ -23,8 +23,9 @@ import pytest
 
 from .isolation import run_mpi, pvbatch_command
 
-from housing.request import HousingInputError, Material, ModesRequest, Support, \
-    from_housing_spec
+from housing.errors import HousingInputError
+from housing.step_writer import write_named_step
+from housing.request import Material, ModesRequest, Support, from_housing_spec
 from meshes import grinder_housing as grinder
 
 REPO = Path(__file__).resolve().parents[1]
@@ -288,7 +289,7 @@ def test_free_free_cylinder_shell_against_solid(tmp_path):
 
 
 def _write_tube_surface(path: Path) -> Path:
-    from housing.cad import _quiet_stdout, gmsh_session
+    from housing.cad import quiet_stdout, gmsh_session
 
     with gmsh_session() as gmsh:
         gmsh.model.add("tube")
@@ -296,7 +297,7 @@ def _write_tube_surface(path: Path) -> Path:
         gmsh.model.occ.extrude([(1, c)], 0, 0, CYL["L"])
         gmsh.model.occ.synchronize()
         gmsh.option.setString("Geometry.OCCTargetUnit", "M")
-        with _quiet_stdout():
+        with quiet_stdout():
             gmsh.write(str(path))
         gmsh.model.remove()
     return path
@@ -428,8 +429,8 @@ def test_faces_that_do_not_share_their_edge_are_refused(tmp_path):
 # ----------------------------------------------------------------------------- grinder
 @pytest.fixture(scope="module")
 def grinder_midsurface(tmp_path_factory) -> Path:
-    return grinder.write_grinder_housing_midsurface_step(
-        tmp_path_factory.mktemp("cad") / "grinder_midsurface.step")
+    return write_named_step(tmp_path_factory.mktemp("cad") / "grinder_midsurface.step",
+                            grinder.midsurface_parts, 2, "grinder-housing")
 
 
 def grinder_shell_request(step, h=GRINDER_SHELL_H, n_modes=20):
@@ -451,7 +452,7 @@ def _midsurface_mass() -> float:
     rho = {m["volume"]: m["density_kg_per_m3"] for m in grinder.MATERIALS}
     with gmsh_session() as gmsh:
         gmsh.model.add("mass")
-        part = grinder._build_midsurfaces(gmsh.model.occ)
+        part = grinder._build_midsurfaces(gmsh.model)
         mass = sum(rho[p] * grinder.MIDSURFACE_THICKNESS[p] * gmsh.model.occ.getMass(2, t)
                    for t, p in part.items()) * 1e-6                      # mm^2 -> m^2
         gmsh.model.remove()
@@ -462,7 +463,8 @@ def test_grinder_midsurface_step_is_deterministic_and_named(grinder_midsurface, 
     """The built-in mid-surface STEP is the same file on every write; it holds faces only,
     named 'motor-housing' and 'gear-head' as the parts of the solid STEP; the solid
     formulation refuses it with a message that points to the shell."""
-    again = grinder.write_grinder_housing_midsurface_step(tmp_path / "again.step")
+    again = write_named_step(tmp_path / "again.step", grinder.midsurface_parts, 2,
+                             "grinder-housing")
     assert again.read_bytes() == grinder_midsurface.read_bytes()
     from housing.cad import gmsh_session, load_surfaces
 

@@ -14,6 +14,7 @@ import warnings
 from pathlib import Path
 
 from coupling.errors import GearsError, GearsInputError, GearsRunError, SceneWarning
+from housing.errors import HousingError
 
 log = logging.getLogger("gears")
 
@@ -927,7 +928,7 @@ def main(argv=None) -> int:
         warnings.showwarning = _show_warning
         try:
             return args.func(args)
-        except GearsError as exc:
+        except (GearsError, HousingError) as exc:      # the housing stage has its own
             _say(f"gears: error: {exc}")
             return exc.exit_code
 
