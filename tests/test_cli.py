@@ -1,4 +1,4 @@
-"""The `gears` command line, through coupling.cli.commands.main(argv) -> exit code."""
+"""The `gears` command line, through coupling.cli.main.main(argv) -> exit code."""
 from __future__ import annotations
 
 import re
@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from coupling.cli.commands import main
+from coupling.cli.main import main
 from coupling.scene.spec import builtin_scenes
 
 GEAR_PAIR = builtin_scenes()["gear-pair"].read_text(encoding="utf-8")

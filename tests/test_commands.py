@@ -56,7 +56,7 @@ T_S, OMEGA_0, F_MAINS = 0.8, 1500.0, 50.0
 BRUSH, FAN = 1.0e-5, 7.5e-8
 SHAFT_IP_PER_M = 7850.0 * math.pi * 0.010 ** 4 / 32          # rho J of a 10 mm shaft [kg m]
 J_ARMATURE = 2.0e-6 + 6.0e-5 + 6.0e-6 + 2.5e-7 + SHAFT_IP_PER_M * 0.155   # [kg m^2]
-# The quick demo's settings (coupling/cli/commands.py QUICK_DEMO, documented in its --help).
+# The quick demo's settings (coupling/cli/demo.py QUICK_DEMO, documented in its --help).
 QUICK_T_END, QUICK_DT, QUICK_SAMPLE, QUICK_STATE = 0.2, 1e-5, 2e-5, 1e-4
 QUICK_ZOOM, QUICK_FRAME = (0.16, 0.2), 1e-3
 # README, "Housing modes from CAD": the grinder housing at h = 10 mm, modes 7-14 [Hz], and

@@ -14,7 +14,7 @@ import json
 import numpy as np
 import pytest
 
-from coupling.cli.commands import main
+from coupling.cli.main import main
 from coupling.experiment.measure import MeshInfo, measure
 from coupling.experiment.pickups import pickup_angle, pickup_angles, pickup_signals, relative_displacement
 from coupling.run.simulate import run_scene

@@ -103,7 +103,7 @@ def test_grinder_modes_from_cad_through_the_cli_to_paraview(tmp_path, capsys):
     `mpirun -n 2` gives the same frequencies."""
     import dataclasses
 
-    from coupling.cli.commands import main
+    from coupling.cli.main import main
     from coupling.housing_source import modes_request, stale_reason
     from coupling.scene.spec import load_scene
 

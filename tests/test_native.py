@@ -332,7 +332,7 @@ def test_cli_run_native_says_which_engine_ran(tmp_path):
     and `--engine python` with "python"."""
     import json
 
-    from coupling.cli.commands import main
+    from coupling.cli.main import main
 
     scene_file = tmp_path / "pair.toml"
     text = (ROOT / "coupling" / "scene" / "builtin" / "gear-pair.toml").read_text()
@@ -349,7 +349,7 @@ def test_gears_bench_quick_writes_the_figures(tmp_path):
     with the five figures of the issue and bench.md with its table; nothing is timed here."""
     import json
 
-    from coupling.cli.commands import main
+    from coupling.cli.main import main
 
     assert main(["bench", "-o", str(tmp_path), "--quick", "--repeats", "1"]) == 0
     report = json.loads((tmp_path / "bench.json").read_text())

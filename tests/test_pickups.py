@@ -141,7 +141,7 @@ def test_a_reversal_is_reported_never_a_silently_wrong_S(tmp_path):
     hand out that S as good: it warns (exit code 1) that S travels over 0.9 of a tooth
     pitch (a tooth counted more or less), or that tooth periods are one-sided, at a time
     within 5 ms of the reversal (40 to 45 ms)."""
-    from coupling.cli.commands import main
+    from coupling.cli.main import main
 
     t = np.arange(0.0, 0.1, 1.0 / FS)
     back = 1.3 * 2 * np.pi / TEETH

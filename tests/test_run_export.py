@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from coupling.scene.build import build_rotor
-from coupling.cli.commands import main
+from coupling.cli.main import main
 from coupling.errors import GearsInputError
 from coupling.run.results import Result, read_h5, write_h5
 from coupling.run.simulate import run_scene, simulate

@@ -16,7 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from coupling.cli.commands import main
+from coupling.cli.main import main
 from coupling.errors import SceneError, SceneWarning
 from coupling.scene.spec import (GearSpec, Scene, ShaftSpec, builtin_scenes, load_scene,
                             parse_scene)

@@ -1,6 +1,6 @@
 """``python -m coupling.cli``: the gears command."""
 import sys
 
-from coupling.cli.commands import main
+from coupling.cli.main import main
 
 sys.exit(main())
