@@ -15,11 +15,12 @@ import numpy as np
 import pytest
 
 from coupling.cli.main import main
+from coupling.experiment.angle import pickup_angle, relative_displacement
 from coupling.experiment.measure import MeshInfo, measure
-from coupling.experiment.pickups import pickup_angle, pickup_angles, pickup_signals, relative_displacement
+from coupling.experiment.synthesis import pickup_angles, pickup_signals
 from coupling.run.simulate import run_scene
-from coupling.scene.spec import PickupSpec, load_scene
 from coupling.scene.build import build_elements
+from coupling.scene.spec import PickupSpec, load_scene
 
 B0 = 0.29e-3                     # grinder-rigid's backlash [m]
 REALISTIC_NOISE_V = 0.01         # 1 % of the 1 V amplitude: a signal-to-noise ratio of 40 dB

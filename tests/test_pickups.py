@@ -1,11 +1,12 @@
-"""Pickup signals: synthesis, tooth-pass angles and their repairs (coupling.experiment.pickups)."""
+"""Pickup signals: synthesis, tooth-pass angles and their repairs (coupling.experiment: angle, phase, synthesis)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from coupling.errors import GearsInputError
-from coupling.experiment.pickups import pickup_angle, relative_displacement, synthesize
+from coupling.experiment.angle import pickup_angle, relative_displacement
+from coupling.experiment.synthesis import synthesize
 
 TEETH, OMEGA, FS = 14, 1200.0, 200e3          # teeth, rad/s, Hz (about 70 samples a tooth)
 
@@ -301,7 +302,7 @@ def test_a_waveform_that_is_no_sine_is_not_read_as_one():
 def test_pickup_files_that_are_not_what_they_should_be(tmp_path, content, match):
     """Bad pickup files: an error that names the file and what was expected, never a
     traceback."""
-    from coupling.experiment.pickups import read_signals
+    from coupling.experiment.signals import read_signals
 
     path = tmp_path / "signals.csv"
     path.write_text(content)
@@ -316,7 +317,7 @@ def test_a_data_loggers_layouts_and_the_mistakes_made_with_them(tmp_path):
     for a WAV or channels for a CSV, are errors naming the file."""
     from scipy.io import wavfile
 
-    from coupling.experiment.pickups import read_signals
+    from coupling.experiment.signals import read_signals
 
     rows = "".join(f"{k * 1e-5}\t{k}\t{-k}\n" for k in range(20))
     (tmp_path / "bom.csv").write_text("\ufefftime_s,pinion_V,gear_V\n"
@@ -337,7 +338,7 @@ def test_a_data_loggers_layouts_and_the_mistakes_made_with_them(tmp_path):
 
 
 def test_a_wav_that_is_no_wav_and_a_time_that_is_nan(tmp_path):
-    from coupling.experiment.pickups import read_signals
+    from coupling.experiment.signals import read_signals
 
     (tmp_path / "x.wav").write_bytes(b"not a riff file at all")
     with pytest.raises(GearsInputError, match="x.wav: expected a WAV file"):

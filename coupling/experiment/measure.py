@@ -21,8 +21,10 @@ from typing import Callable, Optional
 import numpy as np
 
 from coupling.errors import GearsInputError
-from coupling.experiment.pickups import (DISTORTION_LIMIT, PickupAngle, describe_intervals, pickup_angle,
-                      read_signals, relative_displacement)
+from coupling.experiment.angle import (PickupAngle, describe_intervals, pickup_angle,
+                                       relative_displacement)
+from coupling.experiment.phase import DISTORTION_LIMIT
+from coupling.experiment.signals import read_signals
 
 
 @dataclass(frozen=True)
@@ -200,7 +202,7 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
         "warnings": warnings,
         "method": "tooth passes (upward zero crossings with hysteresis, cubic root fit), "
                   "dropped/doubled pulses repaired when unambiguous, the angle between "
-                  "passes from the waveform's phase (coupling.experiment.pickups)",
+                  "passes from the waveform's phase (coupling.experiment.phase)",
     }
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -31,11 +31,11 @@ class RunOutput:
 
 def probes_of(scene: Scene, model):
     """The rows both engines record besides the elements' signals: the scene's probes, and
-    the member rotations that synthetic pickups need (coupling.experiment.pickups)."""
+    the member rotations that synthetic pickups need (coupling.experiment: angle, phase, synthesis)."""
     rows = [(p.name, model.layout.local_dof_row(p.shaft, p.position_m, p.dof), p.quantity)
             for p in scene.output.probes]
     if scene.output.pickups is not None:
-        from coupling.experiment.pickups import rotation_probes
+        from coupling.experiment.synthesis import rotation_probes
 
         rows += rotation_probes(gear_impact(model, scene.output.pickups.gear))
     return rows
@@ -236,7 +236,7 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
         summary.setdefault("coupling", scene.housing.coupling)
     files = [out_dir / "result.h5", out_dir / "summary.json"]
     if scene.output.pickups is not None and len(result.t) > 3:
-        from coupling.experiment.pickups import add_seen_S
+        from coupling.experiment.run_pickups import add_seen_S
 
         add_seen_S(scene, result)
     write_h5(result, files[0])
@@ -260,7 +260,7 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
         except GearsInputError as exc:          # the run's own files are written already
             say(f"the ParaView files of the run were not written: {exc}")
     if scene.output.pickups is not None and len(result.t) > 3:
-        from coupling.experiment.pickups import write_run_pickups
+        from coupling.experiment.run_pickups import write_run_pickups
 
         files += write_run_pickups(scene, result, out_dir, say)
     if failure is not None:

@@ -386,7 +386,7 @@ class ProbeSpec:
 @dataclass(frozen=True)
 class PickupSpec:
     """Synthetic magnetic pickups facing a mesh's pinion and gear (the paper's contrast
-    experiment): written as the signals the simulated motion would give (coupling.experiment.pickups)."""
+    experiment): written as the signals the simulated motion would give (coupling.experiment: angle, phase, synthesis)."""
 
     gear: str = key("name of the gear mesh whose pinion and gear the pickups face")
     sample_rate_Hz: float = key("sample rate of the pickup signals", unit="Hz",
