@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 
 from coupling.studies import stability as st
+from coupling.studies import stability_cases as stc
+from coupling.studies import stability_runs as stj
 from rotor.elements import Nonlinear
 
 QUICK_NEWMARK_FINDINGS: dict = {
@@ -51,17 +53,17 @@ def test_quick_study_writes_csv_and_markdown_with_every_column(quick):
     assert out == ["stability.csv", "stability.md"]
     for column in ("case", "scheme", "outcome", "energy_residual", "max_iterations"):
         assert column in quick["header"]
-    assert tuple(quick["header"]) == st.COLUMNS
+    assert tuple(quick["header"]) == stj.COLUMNS
     # every case ran; housed cases with all three couplings
     cases = {r["case"] for r in quick["rows"]}
-    assert cases == {c.name for c in st.CASES}
-    for c in st.CASES:
+    assert cases == {c.name for c in stc.CASES}
+    for c in stc.CASES:
         couplings = {r["coupling"] for r in quick["rows"] if r["case"] == c.name}
-        assert couplings == (set(st.COUPLINGS) if c.housed else {"-"})
+        assert couplings == (set(stj.COUPLINGS) if c.housed else {"-"})
     md = quick["md"]
     assert "| case | scheme | coupling | outcome |" in md
     assert "defects" in md and "## The cases" in md
-    for c in st.CASES:
+    for c in stc.CASES:
         assert f"**{c.name}**" in md
     assert len(quick["lines"]) >= len(quick["rows"])       # a progress line per run
     print(f"quick study: {len(quick['rows'])} runs in {quick['wall']:.1f} s")
@@ -72,7 +74,7 @@ def test_quick_study_newmark_has_no_defect_beyond_the_reported_findings(quick):
     engine findings listed in QUICK_NEWMARK_FINDINGS, which must still show as defects
     (not as ok: the study must not lose them)."""
     defects = {(r["case"], r["coupling"]): r["outcome"] for r in quick["rows"]
-               if r["scheme"] == "newmark" and r["outcome"] not in st.NOT_DEFECTS}
+               if r["scheme"] == "newmark" and r["outcome"] not in stj.NOT_DEFECTS}
     for key, outcome in defects.items():
         print(key, outcome, row_of(quick["rows"], *key)["message"])
     assert defects == QUICK_NEWMARK_FINDINGS
@@ -112,9 +114,9 @@ def test_never_touching_backlash_has_no_contact_and_exact_energy(quick):
 # ----------------------------------------------------------------- energy of the long run
 def _rattle(dt=None, t_end=None):
     def build(quick):
-        s = st.undamped_long_run(True)
+        s = stc.undamped_long_run(True)
         return dataclasses.replace(s, dt=dt or s.dt, t_end=t_end or s.t_end)
-    return st.Case("rattle", "test", build)
+    return stc.Case("rattle", "test", build)
 
 
 def test_undamped_rattle_energy_residual_is_bounded_and_second_order():
@@ -127,11 +129,11 @@ def test_undamped_rattle_energy_residual_is_bounded_and_second_order():
     below (omega dt)^2 / 4 at dt = 10 and 20 us, a ratio of 3 to 6 between them (4 for
     O(dt^2); measured 4.4), and the same residual over 4 times as many impacts (0.05 and
     0.2 s at 20 us, to 10 %)."""
-    rows = {dt: st.run_one(st.Job(_rattle(dt), "newmark", "-"), quick=True)
+    rows = {dt: stj.run_one(stj.Job(_rattle(dt), "newmark", "-"), quick=True)
             for dt in (1e-5, 2e-5)}
-    longer = st.run_one(st.Job(_rattle(2e-5, 0.2), "newmark", "-"), quick=True)
-    model = st.undamped_long_run(True).model
-    omega = st.mesh_omega(model)
+    longer = stj.run_one(stj.Job(_rattle(2e-5, 0.2), "newmark", "-"), quick=True)
+    model = stc.undamped_long_run(True).model
+    omega = stc.mesh_omega(model)
     for dt, r in rows.items():
         assert r["outcome"] == "ok"
         assert r["state_changes"] >= 16                     # eight impacts or more
@@ -175,11 +177,11 @@ class _Sleepy(Nonlinear):
 
 def _with_element(name, make):
     def build(quick):
-        s = st.never_touching(quick)           # the pinion turns 0.1 rad after 1 ms
+        s = stc.never_touching(quick)           # the pinion turns 0.1 rad after 1 ms
         row = s.model.layout.torsion_row("pinion-shaft", 0.005)
         s.model.nonlinear.append(make(row))
         return s
-    return st.Case(name, "test-only", build)
+    return stc.Case(name, "test-only", build)
 
 
 def _raises(quick):
@@ -198,7 +200,7 @@ def test_engineered_failures_are_classified(tmp_path):
 
     cases = [_with_element("nan-energy", lambda row: _LateNaN(row, force=False)),
              _with_element("nan-force", lambda row: _LateNaN(row, force=True)),
-             st.Case("builder-bug", "test-only", _raises),
+             stc.Case("builder-bug", "test-only", _raises),
              _with_element("sleepy", lambda row: _Sleepy())]
     lines = []
     st.run_stability(tmp_path, schemes=["newmark"], quick=True, say=lines.append,
@@ -237,6 +239,6 @@ def test_a_nan_energy_stops_the_run_clearly():
 
 
 def test_says_when_needs_a_time():
-    assert st.says_when("no convergence in 30 iterations at t = 0.0123 s (dt = 1e-05 s)")
-    assert st.says_when("non-finite state at t = 1e-05 s")
-    assert not st.says_when("no convergence")
+    assert stj.says_when("no convergence in 30 iterations at t = 0.0123 s (dt = 1e-05 s)")
+    assert stj.says_when("non-finite state at t = 1e-05 s")
+    assert not stj.says_when("no convergence")

@@ -107,7 +107,8 @@ def _study_numerics(args) -> int:
                        only=args.scene or None, say=say)
         files = write_report(result, out)
     else:
-        from coupling.studies.stability import CASES, run_stability
+        from coupling.studies.stability import run_stability
+        from coupling.studies.stability_cases import CASES
 
         if args.scene:
             raise GearsInputError("gears study stability: takes no scene (it runs its own "
