@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from coupling.cli.main import main
-from coupling.scene.spec import builtin_scenes
+from coupling.scene.load import builtin_scenes
 
 GEAR_PAIR = builtin_scenes()["gear-pair"].read_text(encoding="utf-8")
 SUBCOMMANDS = {

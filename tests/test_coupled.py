@@ -13,7 +13,7 @@ import scipy.linalg
 
 from coupling.modal_housing import housing_block, housing_energy
 from coupling.run.simulate import simulate
-from coupling.scene.spec import load_scene
+from coupling.scene.load import load_scene
 from housing.modes_file import ModesData
 from rotor.elements import Bearing, Disk
 from rotor.integrators import NewmarkStepper, integrate
@@ -275,7 +275,7 @@ def test_housed_scene_runs_from_its_cached_modes_without_fenicsx(tmp_path):
     done = run_without_fenicsx(f"""
         import dataclasses, warnings
         import h5py
-        from coupling.scene.spec import load_scene
+        from coupling.scene.load import load_scene
         from coupling.run.simulate import run_scene
         from coupling.errors import GearsInputError
         warnings.simplefilter("ignore")

@@ -102,7 +102,7 @@ def test_iterations_per_step_stay_flat_as_dt_shrinks():
     falls (an absolute one rose from 1.85 to 43 from 1e-5 to 3e-7 s). grinder-rigid's
     first 3 ms: mean iterations at dt = 3e-7 s no more than at 1e-5 s (+0.2)."""
     from coupling.scene.build import build_rotor
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     means = []
     for dt in (1e-5, 3e-7):

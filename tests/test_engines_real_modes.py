@@ -39,13 +39,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from coupling.scene.build import build_rotor
+from .test_native import assert_same_run, kernel
 from coupling.modal_housing import MotorReaction
 from coupling.run.results import summarize
 from coupling.run.simulate import housing_modes, simulate
-from coupling.scene.spec import load_scene
-
-from .test_native import assert_same_run, kernel  # noqa: F401  (kernel: autouse fixture)
+from coupling.scene.build import build_rotor
+from coupling.scene.load import load_scene
 
 MESH_SIZE_M = 0.010          # coarse test mesh of the grinder housing [m]
 N_MODES = 24                 # six rigid-body modes + 18 elastic ones

@@ -11,15 +11,14 @@ import time
 import numpy as np
 import pytest
 
+from .test_gear_impact import J_G, J_P, K_MESH, M_EFF, OMEGA, R_G, R_P, torsional_pair
+from coupling.studies.clearance_exact import evaluate, exact_clearance
 from rotor.elements import Bearing, Disk, Motor
 from rotor.gear import GearImpact, GearPair, PitchError
 from rotor.integrators import NewmarkStepper, integrate
 from rotor.integrators.events import EventNewmarkStepper
 from rotor.model import assemble
 from rotor.shaft import Shaft
-
-from coupling.studies.clearance_exact import evaluate, exact_clearance
-from .test_gear_impact import J_G, J_P, K_MESH, M_EFF, OMEGA, R_G, R_P, torsional_pair
 
 T_CONTACT = math.pi / OMEGA          # duration of an undamped contact [s]
 B0, V0 = 1e-4, 0.2                   # backlash [m] and entry speed [m/s], as in clearance_error
@@ -417,7 +416,7 @@ def grinder_fine_newmark():
     Newmark at dt = 1 us over the first 20 ms: the model and (stats, t, S, F, G). Confirmed
     by solve_ivp to 2.7e-6 B0 through the first contact (below)."""
     from coupling.scene.build import build_rotor
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     model = build_rotor(load_scene("grinder-rigid"))
     return model, grinder_run(model, NewmarkStepper(model), 1e-6)

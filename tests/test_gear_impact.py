@@ -6,13 +6,12 @@ import math
 import numpy as np
 import pytest
 
+from coupling.studies.clearance_exact import evaluate, exact_clearance
 from rotor.elements import Disk
 from rotor.gear import GearImpact, GearPair, PitchError
 from rotor.integrators import NewmarkStepper, integrate
 from rotor.model import assemble
 from rotor.shaft import Shaft
-
-from coupling.studies.clearance_exact import evaluate, exact_clearance
 
 R_P, R_G = 0.007, 0.0175          # pitch radii of the grinder's pair (module 1 mm, 14/35)
 J_P, J_G = 6.9e-5, 1.98e-4        # armature side and spindle side [kg m^2]
@@ -238,7 +237,7 @@ BEND_GEAR = np.array([-1e-4, 2.5e-4, 0.0])        # about x and y (the spindle b
 @pytest.fixture(scope="module")
 def grinder_rigid_model():
     from coupling.scene.build import build_rotor
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     return build_rotor(load_scene("grinder-rigid"))
 
@@ -298,7 +297,7 @@ def test_paper_backlash_sensitivity_sets_the_load_from_the_node_translations():
     import dataclasses
 
     from coupling.scene.build import build_rotor
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     scene = load_scene("grinder-rigid")
     g = dataclasses.replace(scene.gears[0], backlash_sensitivity=(0.0, 0.0, 1.0))
@@ -329,7 +328,7 @@ def test_bevel_flank_directions_follow_the_pitch_cones():
     W_t tan(alpha) cos(gamma) and an axial part W_t tan(alpha) sin(gamma); the separating
     parts are the same on both flanks. Pitch cone angles atan(14/35) = 21.80 deg."""
     from coupling.scene.build import build_rotor
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     model = build_rotor(load_scene("grinder-rigid"))
     geo = next(e for e in model.nonlinear if isinstance(e, GearImpact)).geo
@@ -350,7 +349,7 @@ def test_backlash_grows_when_the_members_separate():
     both flanks' backlash by d tan(alpha); moving it along the tangent t raises the forward
     backlash and lowers the reverse one by d."""
     from coupling.scene.build import build_rotor
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     model = build_rotor(load_scene("grinder-rigid"))
     gear = next(e for e in model.nonlinear if isinstance(e, GearImpact))
@@ -410,7 +409,7 @@ def test_grinder_start_shows_no_pitch_error_spike_before_the_pinion_turns(engine
     1e-7 m, far below the sawtooth's e = 50 um that a round-off flip at theta = 0 used to
     put into S at t = 10-30 us (both engines)."""
     from coupling.run.simulate import simulate
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
     from rotor import native
 
     if engine == "native" and not native.available()[0]:

@@ -19,11 +19,10 @@ import numpy as np
 import pytest
 
 from .isolation import run_mpi
-
 from housing.errors import HousingInputError, HousingNotImplementedError
-from housing.step_writer import write_named_step
 from housing.request import (Material, ModesRequest, Support, from_housing_spec,
                              request_provenance)
+from housing.step_writer import write_named_step
 from meshes import grinder_housing as grinder
 
 REPO = Path(__file__).resolve().parents[1]
@@ -575,7 +574,7 @@ def test_coupled_grinder_keeps_its_energy_balance(grinder_modes):
     shows 4.8e-4 over its 2 s run; contact and the axial knee are not located inside the
     step, so this is the level of that error, not round-off)."""
     from coupling.run.simulate import simulate
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     data, _ = grinder_modes
     scene = load_scene("grinder")

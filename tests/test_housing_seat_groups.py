@@ -56,9 +56,9 @@ def test_unknown_seat_group_is_a_clear_error(tmp_path):
 
 def test_scene_seat_takes_group_or_geometry_not_both():
     from coupling.errors import SceneError
-    from coupling.scene.spec import parse_scene
+    from coupling.scene.load import parse_scene
 
-    base = open(__import__("coupling.scene.spec", fromlist=["x"]).resolve_scene_path("grinder")).read()
+    base = open(__import__("coupling.scene.load", fromlist=["x"]).resolve_scene_path("grinder")).read()
     both = base.replace('name = "armature-rear"\ncenter_m = [0.005, 0.0, 0.0]',
                         'name = "armature-rear"\ngroup = "rear-bore"\ncenter_m = [0.005, 0.0, 0.0]')
     assert both != base

@@ -20,7 +20,8 @@ from coupling.experiment.measure import MeshInfo, measure
 from coupling.experiment.synthesis import pickup_angles, pickup_signals
 from coupling.run.simulate import run_scene
 from coupling.scene.build import build_elements
-from coupling.scene.spec import PickupSpec, load_scene
+from coupling.scene.load import load_scene
+from coupling.scene.spec import PickupSpec
 
 B0 = 0.29e-3                     # grinder-rigid's backlash [m]
 REALISTIC_NOISE_V = 0.01         # 1 % of the 1 V amplitude: a signal-to-noise ratio of 40 dB
@@ -382,7 +383,7 @@ def test_pickup_keys_are_checked(table, key):
     """[output.pickups] with a mesh, a file, a noise or a sensor that is not there: a
     scene error naming the key."""
     from coupling.errors import SceneError
-    from coupling.scene.spec import builtin_scenes, parse_scene
+    from coupling.scene.load import builtin_scenes, parse_scene
 
     text = builtin_scenes()["grinder-rigid"].read_text() + "\n[output.pickups]\n" + table + "\n"
     with pytest.raises(SceneError, match=key.replace(".", r"\.")):

@@ -9,10 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from .isolation import run_mpi, run_without_fenicsx, pvbatch_command
 from housing.export import export_modes_xdmf
 from housing.modes_file import ModesData, read_modes, write_modes
-
-from .isolation import run_mpi, run_without_fenicsx, pvbatch_command
 
 HERE = Path(__file__).resolve().parent
 
@@ -105,7 +104,7 @@ def test_grinder_modes_from_cad_through_the_cli_to_paraview(tmp_path, capsys):
 
     from coupling.cli.main import main
     from coupling.housing_source import modes_request, stale_reason
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     modes = tmp_path / "modes.h5"
     assert main(["modes", "grinder", "-o", str(modes), "--mesh-size", "0.012",

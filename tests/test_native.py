@@ -45,12 +45,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from .test_coupled import grinder_housing
 from coupling.errors import GearsRunError
 from coupling.run.simulate import simulate
-from coupling.scene.spec import load_scene
+from coupling.scene.load import load_scene
 from rotor import native
-
-from .test_coupled import grinder_housing
 
 ROOT = Path(__file__).resolve().parents[1]
 RTOL = 1e-9

@@ -17,18 +17,16 @@ import h5py
 import numpy as np
 import pytest
 
-from coupling.scene.build import build_rotor
+from .isolation import pvbatch_command
+from .test_coupled import grinder_housing
 from coupling.cli.main import main
 from coupling.errors import GearsInputError
+from coupling.run.paraview import export_run, frame_times, window_within
 from coupling.run.results import Result, read_h5, write_h5
 from coupling.run.simulate import run_scene, simulate
-from coupling.run.paraview import export_run, frame_times, window_within
-from coupling.scene.spec import load_scene
+from coupling.scene.build import build_rotor
+from coupling.scene.load import load_scene
 from housing.modes_file import write_modes
-
-from .isolation import pvbatch_command
-
-from .test_coupled import grinder_housing
 
 HERE = Path(__file__).resolve().parent
 T_END = 0.02              # 20 ms: through the first gear impacts, so the housing moves

@@ -7,11 +7,10 @@ import h5py
 import numpy as np
 import pytest
 
+from .isolation import run_without_fenicsx
 from coupling.errors import GearsRunError
 from coupling.run.simulate import run_scene
-from coupling.scene.spec import load_scene, resolve_scene_path
-
-from .isolation import run_without_fenicsx
+from coupling.scene.load import load_scene, resolve_scene_path
 
 def short(scene_name, t_end, **solver):
     """A built-in scene cut to t_end [s], with solver settings replaced."""
@@ -28,7 +27,7 @@ def test_rotor_only_scene_runs_with_fenicsx_unimportable(tmp_path):
     grinder-rigid model still builds and steps."""
     done = run_without_fenicsx(f"""
         import dataclasses
-        from coupling.scene.spec import load_scene
+        from coupling.scene.load import load_scene
         from coupling.run.simulate import run_scene, simulate
         s = load_scene('gear-pair')
         s = dataclasses.replace(s, solver=dataclasses.replace(s.solver, t_end_s=0.01))
@@ -168,7 +167,7 @@ def test_each_scheme_is_selectable_in_the_scene(scheme, extra, tmp_path):
     import dataclasses
 
     from coupling.run.simulate import simulate
-    from coupling.scene.spec import parse_scene
+    from coupling.scene.load import parse_scene
 
     text = resolve_scene_path("gear-pair").read_text()
     text = text.replace("[solver]\n", f"[solver]\nscheme = \"{scheme}\"\n{extra}")

@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 
 from coupling.cli.main import main
 from coupling.errors import SceneError, SceneWarning
-from coupling.scene.spec import (GearSpec, Scene, ShaftSpec, builtin_scenes, load_scene,
-                            parse_scene)
+from coupling.scene.load import builtin_scenes, load_scene, parse_scene
+from coupling.scene.spec import GearSpec, Scene, ShaftSpec
 
 FILE = "bad-scene.toml"
 GEAR_PAIR = builtin_scenes()["gear-pair"].read_text(encoding="utf-8")

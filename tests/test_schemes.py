@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from coupling.scene.build import build_rotor
-from coupling.studies.ivp_reference import integrate_ivp
 from coupling.modal_housing import housing_block
-from coupling.scene.spec import load_scene
+from coupling.scene.build import build_rotor
+from coupling.scene.load import load_scene
+from coupling.studies.ivp_reference import integrate_ivp
 from rotor.elements import Bearing, Disk, Loss, Motor, Nonlinear, linear_motor_law
 from rotor.gear import GearImpact
 from rotor.integrators import IntegrationError, NewmarkStepper, StepFailure, integrate

@@ -586,7 +586,7 @@ def test_jeffcott_scene_unbalance_whirl_matches_the_closed_form(position, Omega)
     off centre. Measured: 0.12 %, 0.013 %, 0.12 % (Newmark's O(dt^2) error: 0.03 % at
     half the step), tilt 0.12 %."""
     from coupling.scene.build import build_rotor
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
     from rotor.integrators import NewmarkStepper, integrate
 
     scene = load_scene("jeffcott")

@@ -68,10 +68,9 @@ import h5py
 import numpy as np
 import pytest
 
-from coupling.scene.spec import load_scene
+from .test_native import kernel
+from coupling.scene.load import load_scene
 from housing.modes_file import read_modes
-
-from .test_native import kernel  # noqa: F401  (autouse: build/'s kernel, or one built here)
 
 DATA = Path(__file__).resolve().parent / "data"
 PINNED = DATA / "grinder_modes_h6mm.h5"

@@ -199,7 +199,7 @@ def _child(spec: dict) -> dict:
     from housing.modes_file import read_modes
 
     from coupling.run.simulate import simulate
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     scene = load_scene("grinder")
     scene = _short(scene, spec["t_end"], spec["dt"])
@@ -340,7 +340,7 @@ def _us(stats):
 # ------------------------------------------------------------------------ 6: scaling
 def scaling(quick: bool, repeats: int, say) -> dict:
     from coupling.scene.build import build_rotor
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     elements = (10, 40) if quick else (10, 25, 50, 100, 200, 400)
     modes_n = (10, 40) if quick else (10, 25, 50, 100, 200, 400)
@@ -382,7 +382,7 @@ def _line(r):
 def run_bench(out: Path, repeats: int = 3, quick: bool = False, python_window_s: float = 0.05,
               say: Callable[[str], None] = print) -> list[Path]:
     from coupling.run.simulate import housing_modes, modes_path
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

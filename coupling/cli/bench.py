@@ -20,7 +20,7 @@ def cmd_bench(args) -> int:
         say(f"gears bench: wrote {', '.join(str(f) for f in files)}")
         return 0
     from coupling.housing_source import modes_request
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)

@@ -6,7 +6,7 @@ from coupling.scene.describe import describe_scene
 
 
 def cmd_check(args) -> int:
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     if args.keys:
         from coupling.scene.schema import documented_keys

@@ -33,7 +33,7 @@ def quick_demo_scene(scene):
 
 def cmd_demo(args) -> int:
     from coupling.run.simulate import run_scene
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     t0 = time.perf_counter()
     scene = load_scene("grinder")

@@ -20,7 +20,7 @@ def _mesh_info(args):
              if getattr(args, k) is not None}
     sidecar = Path(args.signals).parent / "pickups.json"
     if args.scene:
-        from coupling.scene.spec import load_scene
+        from coupling.scene.load import load_scene
 
         info = mesh_info_from_scene(load_scene(args.scene), args.gear)
     elif sidecar.is_file() and not all(k in given for k in ("pinion_teeth", "gear_teeth",

@@ -30,7 +30,7 @@ def cmd_modes(args) -> int:
     if Path(source).suffix.lower() in CAD_SUFFIXES:
         request = _cad_request(args)
     else:
-        from coupling.scene.spec import load_scene
+        from coupling.scene.load import load_scene
 
         scene = load_scene(source)
         if scene.housing is None:

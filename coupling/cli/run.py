@@ -8,7 +8,7 @@ from coupling.cli.common import PAPER, progress, say
 
 def cmd_run(args) -> int:
     from coupling.run.simulate import run_scene
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     scene = load_scene(args.scene)
     out = Path(args.output or Path("results") / scene.name)

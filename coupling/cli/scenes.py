@@ -3,7 +3,7 @@ from __future__ import annotations
 
 
 def cmd_scenes(args) -> int:
-    from coupling.scene.spec import builtin_scenes, load_scene
+    from coupling.scene.load import builtin_scenes, load_scene
 
     for name, path in sorted(builtin_scenes().items()):
         print(f"{name:20s} {load_scene(str(path)).scene.description}")

@@ -8,7 +8,7 @@ from coupling.errors import GearsInputError
 
 
 def cmd_study(args) -> int:
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     if args.what in ("accuracy", "stability"):
         return _study_numerics(args)

@@ -1,27 +1,25 @@
-"""Scene files: TOML in, plain frozen data out.
+"""Scene specs: plain frozen data, one class per TOML table.
 
 A scene describes only what the model contains: shafts, mass elements (disks), gears,
 bearings, loss elements, the motor, the housing, solver settings and outputs. All values are
 SI; the unit is part of each key's name (``length_m``, ``radial_stiffness_N_per_m``).
-``gears check --keys`` lists every key with its unit and meaning.
-
->>> scene = load_scene("gear-pair")          # a built-in scene, by name
->>> scene = load_scene("my_grinder.toml")    # or a file
+``gears check --keys`` lists every key with its unit and meaning; coupling.scene.load reads
+the files.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 from typing import Optional
 
 from coupling.errors import SceneError
-from coupling.scene.schema import Vec3, build, check_integers, key
+from coupling.scene.schema import Vec3, key
+
 
 _POSITIVE = dict(gt=0.0)
+
+
 MAX_STEPS = 1e12          # more time steps than any run can take: dt_s is surely wrong
 
 
@@ -546,53 +544,3 @@ def _check_references(scene: Scene, file: str) -> None:
     if scene.housing is not None and scene.scene.model == "torsion":
         raise SceneError(file, "housing", "no housing in a torsion-only scene "
                          "(bearings carry no torque)")
-
-
-def builtin_scenes() -> dict[str, Path]:
-    """The scenes shipped with GEARS, by name."""
-    folder = resources.files("coupling.scene") / "builtin"
-    return {p.name[:-5]: Path(str(p)) for p in folder.iterdir() if p.name.endswith(".toml")}
-
-
-def resolve_scene_path(name_or_path: str) -> Path:
-    """A scene file path from a path or a built-in scene's name."""
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise SceneError(str(path), "", "an existing scene file")
-        return path
-    scenes = builtin_scenes()
-    if name_or_path in scenes:
-        return scenes[name_or_path]
-    raise SceneError(name_or_path, "", "a scene file or a built-in scene: " +
-                     ", ".join(sorted(scenes)))
-
-
-def load_scene(name_or_path: str) -> Scene:
-    """Load and validate a scene from a file path or a built-in scene name."""
-    path = resolve_scene_path(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SceneError(str(path), "", f"a readable UTF-8 TOML file ({exc})") from None
-    return parse_scene(text, str(path))
-
-
-def parse_scene(text: str, file: str = "<string>") -> Scene:
-    """Parse and validate scene text; ``file`` is used in error messages."""
-    try:
-        table = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(file, "", f"valid TOML ({exc})") from None
-    except ValueError as exc:       # tomllib lets int()'s digit limit through
-        reason = ("an integer of more digits than Python reads; TOML integers are 64-bit"
-                  if "integer string conversion" in str(exc) else str(exc))
-        raise SceneError(file, "", f"valid TOML ({reason})") from None
-    except RecursionError:          # tomllib parses nested arrays and tables recursively
-        raise SceneError(file, "", "valid TOML (arrays or inline tables nested too deeply)"
-                         ) from None
-    check_integers(table, file)
-    if "source" in table:
-        raise SceneError(file, "source", "no such key (it is set by the loader)")
-    scene = build(Scene, table, "", file)
-    return dataclasses.replace(scene, source=file)

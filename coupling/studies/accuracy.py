@@ -31,14 +31,13 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from coupling.studies.clearance_exact import evaluate, exact_clearance
+from coupling.studies.ivp_reference import integrate_ivp
 from rotor.elements import Disk
 from rotor.gear import GearImpact, GearPair
 from rotor.integrators import SCHEMES, integrate
 from rotor.model import assemble
 from rotor.shaft import Shaft
-
-from coupling.studies.clearance_exact import evaluate, exact_clearance
-from coupling.studies.ivp_reference import integrate_ivp
 
 # The clearance oscillator: the grinder's pair (module 1 mm, 14/35), torsion only.
 R_P, R_G = 0.007, 0.0175            # pitch radii [m]
@@ -148,7 +147,7 @@ def _clearance_exact(model):
 
 def problems(quick: bool = False) -> list[Problem]:
     from coupling.scene.build import build_rotor
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
 
     T = math.pi / mesh_omega()                        # contact duration [s]
     t_clear = 6 * (T + 2 * CLEARANCE_B0 / CLEARANCE_V0)

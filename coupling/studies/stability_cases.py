@@ -17,7 +17,7 @@ import numpy as np
 
 from coupling.modal_housing import housing_block
 from coupling.scene.build import build_rotor
-from coupling.scene.spec import load_scene
+from coupling.scene.load import load_scene
 from housing.modes_file import ModesData
 from rotor.elements import Bearing, Disk
 from rotor.gear import GearImpact

@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def pin(source: Path, target: Path) -> None:
     sys.path.insert(0, str(ROOT))
-    from coupling.scene.spec import load_scene
+    from coupling.scene.load import load_scene
     from housing.modes_file import read_modes, write_modes
 
     housing = load_scene("grinder").housing
