@@ -21,164 +21,23 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
 import numpy as np
 
 from coupling.errors import GearsInputError
-from coupling.run.plots import _axes, _pyplot      # one look for all the PNGs
-from coupling.run.results import read_h5
+from coupling.experiment.compare_inputs import (Measured, _MEASURED_WHAT, _backlash,
+                                                _check_teeth, _gear_name, _locate,
+                                                _read_measured, _read_result, _text,
+                                                _window)
+from coupling.experiment.compare_plots import _write_plots
+
 
 HYSTERESIS_OVER_B0 = 0.01     # h / B0: above a measured S's noise, far below a contact's travel
-ZOOM_S = 0.02                 # length of the zoomed S plot [s]: a few rattle periods
+
+
 PAIRING_TOLERANCE = 0.05      # relative mismatch of a shaft pair's pitch-line speeds still trusted
-
-_MEASURED_WHAT = "a measured.h5 written by `gears measure`"
-
-
-@dataclass(frozen=True)
-class Measured:
-    """The datasets and attributes of a measured.h5 that the comparison uses."""
-
-    path: Path
-    t: np.ndarray                       # [s]
-    S: np.ndarray                       # [m], NaN where unknown
-    pinion_angle: Optional[np.ndarray]  # [rad], NaN where unknown
-    pinion_speed: Optional[np.ndarray]  # [rad/s], NaN where unknown
-    accel: Optional[np.ndarray]         # [m/s^2]
-    reference: str                      # "mean" or "level"
-    attrs: dict
-
-
-# ------------------------------------------------------------------ reading the inputs
-def _locate(path, file_name: str, what: str) -> Path:
-    """A folder holding ``file_name``, or the file itself."""
-    p = Path(path)
-    if p.is_dir():
-        p = p / file_name
-    if not p.is_file():
-        raise GearsInputError(f"{p}: no such file; expected {what}")
-    return p
-
-
-def _read_result(path: Path):
-    try:
-        result = read_h5(path)
-    except OSError as exc:
-        raise GearsInputError(f"{path}: expected an HDF5 result written by `gears run` "
-                              f"({exc})") from None
-    if "time_s" not in result.signals or len(result.signals["time_s"]) < 2:
-        raise GearsInputError(f"{path}: time_s: expected a dataset of at least two times [s]")
-    return result
-
-
-def _gear_name(result, gear: Optional[str], path: Path) -> str:
-    names = result.gear_names()
-    if gear is not None:
-        if gear not in names:
-            raise GearsInputError(f"{path}: gear '{gear}': expected one of the result's gears: "
-                                  + (", ".join(names) or "(none: no <gear>_S_m signal)"))
-        return gear
-    if len(names) == 1:
-        return names[0]
-    if not names:
-        raise GearsInputError(f"{path}: expected a gear mesh's signal <gear>_S_m, found none")
-    raise GearsInputError(f"{path}: the result has gears {', '.join(names)}: expected the "
-                          "gear to compare to be named (--gear)")
-
-
-def _text(value) -> str:
-    return value.decode() if isinstance(value, bytes) else str(value)
-
-
-def _read_measured(path: Path) -> Measured:
-    import h5py
-
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise GearsInputError(f"{path}: expected {_MEASURED_WHAT} ({exc})") from None
-    with f:
-        def dataset(name, required=True, n=None):
-            if name not in f or not isinstance(f[name], h5py.Dataset):
-                if required:
-                    raise GearsInputError(f"{path}: dataset '{name}' missing; expected "
-                                          f"{_MEASURED_WHAT}")
-                return None
-            data = np.asarray(f[name][()], float).ravel()
-            if n is not None and len(data) != n:
-                raise GearsInputError(f"{path}: dataset '{name}': expected {n} values, one "
-                                      f"per time_s, got {len(data)}")
-            return data
-
-        t = dataset("time_s")
-        if len(t) < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-            raise GearsInputError(f"{path}: dataset 'time_s': expected increasing finite "
-                                  "times [s], at least two")
-        n = len(t)
-        S = dataset("S_m", n=n)
-        angle = dataset("pinion_angle_rad", required=False, n=n)
-        speed = dataset("pinion_speed_rad_per_s", required=False, n=n)
-        accel = dataset("accel_m_per_s2", required=False, n=n)
-        attrs = {k: f.attrs[k] for k in f.attrs}
-    if "reference" not in attrs or _text(attrs["reference"]) not in ("mean", "level"):
-        raise GearsInputError(f"{path}: attribute 'reference': expected 'mean' (S has its "
-                              "mean removed) or 'level' (S at a fixed level), got "
-                              f"{_text(attrs.get('reference', '(missing)'))!r}")
-    return Measured(path, t, S, angle, speed, accel, _text(attrs["reference"]), attrs)
-
-
-def _backlash(backlash_m, result, gear: str, measured: Measured, sim_path: Path) -> float:
-    """B0 [m]: the argument, else the result's attribute, else the measurement's."""
-    for value in (backlash_m, result.meta.get(f"{gear}_backlash_m"),
-                  measured.attrs.get("backlash_m")):
-        if value is not None:
-            B0 = float(value)
-            if not (math.isfinite(B0) and B0 > 0.0):
-                raise GearsInputError(f"backlash B0 = {B0!r} m: expected a positive length [m]")
-            return B0
-    raise GearsInputError(f"{sim_path}: no attribute {gear}_backlash_m and {measured.path}: "
-                          "no attribute backlash_m: expected the backlash B0 [m] (pass "
-                          "--backlash-m)")
-
-
-def _check_teeth(result, gear: str, measured: Measured, say) -> None:
-    """Tell when the two records describe different gear sets (not an error: the
-    user may compare on purpose)."""
-    for member in ("pinion", "gear"):
-        sim = result.meta.get(f"{gear}_{member}_teeth")
-        meas = measured.attrs.get(f"{member}_teeth")
-        if sim is not None and meas is not None and int(sim) != int(meas):
-            say(f"note: the result's {member} has {int(sim)} teeth, the measurement's "
-                f"{int(meas)}")
-
-
-# ------------------------------------------------------------------ the window
-def _window(window_s, t_sim, measured: Measured, sim_path: Path) -> tuple[float, float]:
-    """(start, end) [s]: the given window, checked, or the overlap of both records where the
-    measured S is known."""
-    known = measured.t[np.isfinite(measured.S)]
-    if len(known) < 2:
-        raise GearsInputError(f"{measured.path}: dataset 'S_m': expected finite values, "
-                              f"found {len(known)}")
-    lo, hi = max(t_sim[0], known[0]), min(t_sim[-1], known[-1])
-    spans = (f"{sim_path} covers [{t_sim[0]:g}, {t_sim[-1]:g}] s, {measured.path} (where S_m "
-             f"is known) [{known[0]:g}, {known[-1]:g}] s")
-    if hi <= lo:
-        raise GearsInputError(f"no overlap in time: {spans}; expected records that overlap")
-    if window_s is None:
-        return float(lo), float(hi)
-    try:
-        w0, w1 = (float(w) for w in window_s)
-    except (TypeError, ValueError):
-        raise GearsInputError(f"window_s = {window_s!r}: expected (start, end) [s]") from None
-    slack = float(np.median(np.diff(measured.t)))       # one measured sample
-    if not (w1 > w0 and w0 >= lo - slack and w1 <= hi + slack):
-        raise GearsInputError(f"window_s = ({w0:g}, {w1:g}) s: expected start < end inside "
-                              f"the overlap [{lo:g}, {hi:g}] s of both records ({spans})")
-    return max(w0, float(lo)), min(w1, float(hi))
 
 
 # ------------------------------------------------------------------ contact and revolutions
@@ -372,57 +231,6 @@ def _accel_part(result, name: str, m: Measured, t0: float, t1: float, dt_sim: fl
     return metrics, plot
 
 
-# ------------------------------------------------------------------ plots
-def plot_S(t, S_sim, S_meas, bands, title, ax=None):
-    """Both S(t) [mm] on the common time base with the contact levels ``bands``: a list of
-    (centre [m], B0 [m], label, line style)."""
-    fig, ax = _axes(ax, title)
-    ax.plot(t, 1e3 * S_sim, lw=0.8, color="tab:blue", label="simulated")
-    ax.plot(t, 1e3 * S_meas, lw=0.8, color="tab:orange", alpha=0.85, label="measured")
-    for centre, B0, label, style in bands:
-        ax.axhline(1e3 * (centre + B0), color="tab:red", ls=style, lw=0.9, label=label)
-        ax.axhline(1e3 * (centre - B0), color="tab:red", ls=style, lw=0.9)
-    ax.set_xlabel("Time (s)")
-    ax.set_ylabel("S (mm)")
-    # Below the axes: the S traces fill the band where a legend would go.
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
-    return fig
-
-
-def plot_accel(t: dict, a: dict, title, ax=None):
-    """Both accelerations [m/s^2] over time, each on its own samples."""
-    fig, ax = _axes(ax, title)
-    ax.plot(t["simulated"], a["simulated"], lw=0.5, color="tab:blue", label="simulated")
-    ax.plot(t["measured"], a["measured"], lw=0.5, color="tab:orange", alpha=0.8,
-            label="measured")
-    ax.set_xlabel("Time (s)")
-    ax.set_ylabel("Acceleration (m/s$^2$)")
-    ax.legend(fontsize=7)
-    return fig
-
-
-def plot_accel_spectrum(spectra: dict, f_max: float, title, ax=None):
-    """Amplitude spectra [m/s^2] of both accelerations, log scale, up to ``f_max`` [Hz]."""
-    fig, ax = _axes(ax, title)
-    for k, color in (("simulated", "tab:blue"), ("measured", "tab:orange")):
-        f, amp = spectra[k]
-        band = (f > 0) & (f <= f_max)
-        ax.semilogy(f[band], np.maximum(amp[band], 1e-300), lw=0.6, color=color, label=k)
-    ax.set_xlim(0, f_max)
-    ax.set_xlabel("Frequency (Hz)")
-    ax.set_ylabel("Amplitude (m/s$^2$)")
-    ax.legend(fontsize=7)
-    return fig
-
-
-def _S_bands(B0, reference, mean_sim, mean_meas, c_meas):
-    """The contact levels to draw around the plotted (maybe mean-removed) S."""
-    if reference == "level":
-        return [(0.0, B0, "$\\pm B_0$ (absolute level, both)", "--")]
-    return [(-mean_sim, B0, "$\\pm B_0$ about the simulation's zero", "--"),
-            (c_meas - mean_meas, B0, "$c \\pm B_0$, measured (c: midrange of S)", ":")]
-
-
 # ------------------------------------------------------------------ the comparison
 def _out_dir(out_dir) -> Path:
     out = Path(out_dir)
@@ -558,38 +366,3 @@ def compare(result_path, measured_path, out_dir, *, gear=None, backlash_m=None,
     say(f"compare: {gear} over [{t0:g}, {t1:g}] s, S RMS difference "
         f"{metrics['S_rms_difference_over_B0']:.3g} B0; {len(files)} files in {out}")
     return metrics
-
-
-def _write_plots(out: Path, gear, tc, S_sim, S_meas, B0, reference, c_meas, accel_plot,
-                 accel_name) -> list[str]:
-    plt = _pyplot()
-    written = []
-
-    def save(fig, name):
-        fig.tight_layout()
-        fig.savefig(out / name)
-        plt.close(fig)
-        written.append(name)
-
-    if reference == "mean":
-        mean_sim, mean_meas = float(S_sim.mean()), float(S_meas.mean())
-        S_sim, S_meas = S_sim - mean_sim, S_meas - mean_meas
-        note = "means removed"
-    else:
-        mean_sim = mean_meas = 0.0
-        note = "absolute level"
-    bands = _S_bands(B0, reference, mean_sim, mean_meas, c_meas)
-    save(plot_S(tc, S_sim, S_meas, bands, f"Relative displacement S ({gear}, {note})"),
-         "compare_S.png")
-    zoom = tc >= tc[-1] - ZOOM_S
-    save(plot_S(tc[zoom], S_sim[zoom], S_meas[zoom], bands,
-                f"Relative displacement S ({gear}, {note}), last "
-                f"{1e3 * (tc[-1] - tc[zoom][0]):.3g} ms"), "compare_S_zoom.png")
-    if accel_plot is not None:
-        save(plot_accel(accel_plot["t"], accel_plot["a"],
-                        f"Acceleration: {accel_name} and the accelerometer"),
-             "compare_accel.png")
-        save(plot_accel_spectrum(accel_plot["spectra"], accel_plot["f_max"],
-                                 "Amplitude spectra of the accelerations (Hann window)"),
-             "compare_accel_spectrum.png")
-    return written
