@@ -1,0 +1,126 @@
+"""The coupled grinder's 2 s start-up in a process of its own (wall time, cost per step,
+peak memory), and the native engine against the Python one on its first window (parts 3
+and 4 of coupling.bench.suite). ``python -m coupling.bench.startup SPEC`` is the child.
+"""
+from __future__ import annotations
+
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from coupling.bench.common import _short, synthetic_housing
+
+
+# ------------------------------------------------------------- 3: the 2 s start-up
+def _child(spec: dict) -> dict:
+    """One run in this (fresh) process; what bench.py's parent reads back."""
+    from housing.modes_file import read_modes
+
+    from coupling.run.simulate import simulate
+    from coupling.scene.load import load_scene
+
+    scene = load_scene("grinder")
+    scene = _short(scene, spec["t_end"], spec["dt"])
+    modes = read_modes(spec["modes"]) if spec["modes"] else \
+        synthetic_housing(scene, spec["n_modes"])
+    w0 = time.perf_counter()
+    result, stats = simulate(scene, modes=modes, engine=spec["engine"], say=lambda m: None)
+    wall = time.perf_counter() - w0
+    held = sum(a.nbytes for a in result.signals.values()) + \
+        sum(a.nbytes for a in result.states.values())
+    return {"wall_s": wall, "loop_s": stats.wall_time_s, "steps": stats.steps,
+            "iterations_per_step": stats.mean_iterations, "factorizations": stats.factorizations,
+            "energy_residual": stats.energy_residual, "engine": result.meta["engine"],
+            "peak_impact_force_N": float(np.max(np.abs(result.signals["bevel_impact_force_N"]))),
+            "maxrss_MB": _peak_rss_MB(),
+            "recorded_MB": held / 2 ** 20, "n_dof": len(result.layout.get("dof_names", []))}
+
+
+def _peak_rss_MB() -> float:
+    """This process's peak resident memory [MB]: VmHWM (Linux keeps ru_maxrss across exec,
+    so a child would report its parent's peak), else ru_maxrss."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _in_child(spec: dict) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[2]),
+                                         env.get("PYTHONPATH", "")])
+    out = subprocess.run([sys.executable, "-m", "coupling.bench.startup", json.dumps(spec)],
+                         capture_output=True, text=True, env=env, check=False)
+    if out.returncode != 0:
+        raise RuntimeError(f"gears bench: the child run failed: {out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def startup(modes_file, dt: float, t_end: float, repeats: int, n_modes: int, say) -> dict:
+    spec = {"engine": "native", "dt": dt, "t_end": t_end, "modes": modes_file,
+            "n_modes": n_modes}
+    runs = [_in_child(spec) for _ in range(max(1, repeats))]
+    runs.sort(key=lambda r: r["wall_s"])
+    med = runs[len(runs) // 2]
+    base = _in_child({**spec, "t_end": dt})
+    med = dict(med, baseline_maxrss_MB=base["maxrss_MB"],
+               run_memory_MB=med["maxrss_MB"] - base["maxrss_MB"],
+               us_per_step=1e6 * med["loop_s"] / med["steps"],
+               wall_s_all=[r["wall_s"] for r in runs])
+    say(f"    dt = {dt:g} s, {t_end:g} s: {med['wall_s']:.2f} s in all ({med['loop_s']:.2f} s "
+        f"loop), {med['us_per_step']:.2f} us/step, {med['iterations_per_step']:.2f} "
+        f"iterations/step, peak memory {med['maxrss_MB']:.0f} MB (one step: "
+        f"{base['maxrss_MB']:.0f} MB)")
+    return med
+
+
+# -------------------------------------------------------------- 4: against Python
+def against_python(scene, modes, window: float, repeats: int, say) -> dict:
+    from coupling.run.simulate import simulate
+
+    sc = _short(scene, window)
+    per, results = {}, {}
+    for engine, reps in (("python", min(repeats, 2)), ("native", repeats),
+                         ("native-exact", min(repeats, 2))):
+        def once(engine=engine):
+            r, st = simulate(sc, modes=modes, engine=engine, say=lambda m: None)
+            assert r.meta["engine"] == engine, r.meta
+            return 1e6 * st.wall_time_s / st.steps, (r, st)
+        if engine != "python":
+            once()                                   # warm-up (Python's runs are long)
+        runs = sorted((once() for _ in range(max(1, reps))), key=lambda x: x[0])
+        us, (r, st) = runs[len(runs) // 2]
+        per[engine] = {"us_per_step": us, "iterations_per_step": st.mean_iterations,
+                       "steps": st.steps}
+        results[engine] = r
+        say(f"    {engine:13s} {window * 1e3:g} ms window: {us:8.2f} us/step, "
+            f"{st.mean_iterations:.3f} iterations/step")
+    py = results["python"]
+    worst = 0.0
+    for k, ref in py.signals.items():
+        peak = float(np.max(np.abs(ref)))
+        if peak > 0:
+            worst = max(worst, float(np.max(np.abs(results["native"].signals[k] - ref))) / peak)
+    exact_states = bool(np.array_equal(results["native-exact"].states.get("q"),
+                                       py.states.get("q")))
+    return {"window_s": window, "engines": per,
+            "native_speedup_vs_python": per["python"]["us_per_step"] / per["native"]["us_per_step"],
+            "native_exact_speedup_vs_python":
+                per["python"]["us_per_step"] / per["native-exact"]["us_per_step"],
+            "largest_signal_difference_over_peak": worst,
+            "iterations_identical": bool(np.array_equal(results["native"].signals["iterations"],
+                                                        py.signals["iterations"])),
+            "native_exact_states_bit_identical": exact_states}
+
+
+if __name__ == "__main__":
+    print(json.dumps(_child(json.loads(sys.argv[1]))))
