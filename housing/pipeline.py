@@ -27,7 +27,8 @@ import numpy as np
 from mpi4py import MPI
 
 from . import fem_compat as fc
-from .cad import MeshedModel, gmsh_session, mesh_cad
+from .cad import MeshedModel, mesh_cad
+from .gmsh_session import gmsh_session
 from .eigen import Eigenpairs, participation_factors, solve_modes
 from .modes_file import ModesData
 from .errors import HousingCheckError, HousingInputError

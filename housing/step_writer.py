@@ -12,7 +12,7 @@ import logging
 import re
 from pathlib import Path
 
-from .cad import gmsh_session, quiet_stdout
+from .gmsh_session import gmsh_session, quiet_stdout
 
 log = logging.getLogger(__name__)
 
@@ -33,7 +33,7 @@ def write_named_step(path, build, dim: int, name: str) -> Path:
         order = [t for _, t in gmsh.model.getEntities(dim)]
         tmp = path.with_name(path.name + ".tmp.step")
         # OCC's STEP writer takes the model's unit from a process-wide setting that the last
-        # STEP import left behind (metres, in housing.cad): say millimetres explicitly
+        # STEP import left behind (metres, in housing.cad_import): say millimetres explicitly
         gmsh.option.setString("Geometry.OCCTargetUnit", "MM")
         with quiet_stdout():                # OCC's writer talks on fd 1
             gmsh.write(str(tmp))

@@ -557,7 +557,7 @@ def write_bar_step(path: Path, L: float, b: float, t: float) -> Path:
     """An L x b x t box [m] written by gmsh's OpenCASCADE kernel as STEP in millimetres."""
     import gmsh
 
-    from housing.cad import gmsh_session
+    from housing.gmsh_session import gmsh_session
 
     with gmsh_session():
         gmsh.model.add("bar")

@@ -7,7 +7,7 @@ import pytest
 
 def write_block(path):
     """A 0.4 x 0.05 x 0.02 m box written by gmsh's OpenCASCADE kernel (STEP in mm)."""
-    from housing.cad import gmsh_session
+    from housing.gmsh_session import gmsh_session
 
     import gmsh
     with gmsh_session():

@@ -285,7 +285,8 @@ def test_grinder_step_is_deterministic_and_names_its_parts(grinder_step, tmp_pat
     from OpenCASCADE as 'motor-housing' (x < 0.115 m) and 'gear-head'."""
     again = write_named_step(tmp_path / "again.step", grinder.solid_parts, 3, "grinder-housing")
     assert again.read_bytes() == grinder_step.read_bytes()
-    from housing.cad import gmsh_session, load_geometry
+    from housing.cad_import import load_geometry
+    from housing.gmsh_session import gmsh_session
 
     with gmsh_session() as gmsh:
         gmsh.model.add("check")
@@ -340,7 +341,7 @@ def test_grinder_housing_free_free_modes(grinder_modes):
 
 def _grinder_cad_mass() -> float:
     """Mass of the CAD solids [kg]: OCC's exact volumes times the densities."""
-    from housing.cad import gmsh_session
+    from housing.gmsh_session import gmsh_session
 
     rho = {m["volume"]: m["density_kg_per_m3"] for m in grinder.MATERIALS}
     with gmsh_session() as gmsh:
@@ -384,7 +385,8 @@ def test_grinder_seats_and_residual_flexibility(grinder_modes):
 def test_step_in_millimetres_reimports_in_metres(tmp_path):
     """A STEP written in millimetres (OCC's unit) holding a 200 x 100 x 50 mm box comes back
     with a bounding box of 0.2 x 0.1 x 0.05 m (1e-9 m)."""
-    from housing.cad import gmsh_session, load_geometry
+    from housing.cad_import import load_geometry
+    from housing.gmsh_session import gmsh_session
 
     path = tmp_path / "box_mm.step"
     with gmsh_session() as gmsh:
@@ -405,7 +407,8 @@ def test_step_in_millimetres_reimports_in_metres(tmp_path):
 def test_absurd_cad_extent_is_a_clear_error(tmp_path, kind):
     """A model 500 m across (a .geo written in millimetres, read as metres) or 2 km across
     (a STEP) is refused before meshing, naming the file and the extent."""
-    from housing.cad import CadError, gmsh_session
+    from housing.cad_import import CadError
+    from housing.gmsh_session import gmsh_session
 
     if kind == "geo":
         path = write(tmp_path / "mm.geo", """\

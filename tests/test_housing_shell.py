@@ -289,7 +289,7 @@ def test_free_free_cylinder_shell_against_solid(tmp_path):
 
 
 def _write_tube_surface(path: Path) -> Path:
-    from housing.cad import quiet_stdout, gmsh_session
+    from housing.gmsh_session import quiet_stdout, gmsh_session
 
     with gmsh_session() as gmsh:
         gmsh.model.add("tube")
@@ -364,7 +364,8 @@ def test_junction_box_beam_with_middle_web(tmp_path):
     from mpi4py import MPI
 
     from housing import fem_compat as fc
-    from housing.cad import gmsh_session, mesh_cad
+    from housing.cad import mesh_cad
+    from housing.gmsh_session import gmsh_session
     from housing.shell import build_shell
 
     geo = box_beam_geo(tmp_path)
@@ -411,7 +412,7 @@ def test_faces_that_do_not_share_their_edge_are_refused(tmp_path):
     """A .geo T-section whose web only touches the flange (no BooleanFragments) meshes into
     two pieces: refused before any solve, saying how to fix it. (The same T from a STEP
     file is fragmented on import and gives six rigid-body modes.)"""
-    from housing.cad import CadError
+    from housing.cad_import import CadError
 
     geo = write(tmp_path / "tee.geo", """\
         SetFactory("OpenCASCADE");
@@ -447,7 +448,7 @@ def grinder_shell_modes(grinder_midsurface):
 
 def _midsurface_mass() -> float:
     """rho t A of the mid-surface CAD faces [kg] (OCC's exact areas)."""
-    from housing.cad import gmsh_session
+    from housing.gmsh_session import gmsh_session
 
     rho = {m["volume"]: m["density_kg_per_m3"] for m in grinder.MATERIALS}
     with gmsh_session() as gmsh:
@@ -466,7 +467,8 @@ def test_grinder_midsurface_step_is_deterministic_and_named(grinder_midsurface, 
     again = write_named_step(tmp_path / "again.step", grinder.midsurface_parts, 2,
                              "grinder-housing")
     assert again.read_bytes() == grinder_midsurface.read_bytes()
-    from housing.cad import gmsh_session, load_surfaces
+    from housing.cad_import import load_surfaces
+    from housing.gmsh_session import gmsh_session
 
     with gmsh_session() as gmsh:
         gmsh.model.add("check")
