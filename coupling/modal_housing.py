@@ -12,7 +12,7 @@ shaft minus seat (rotor.elements.Bearing.rows), so its force enters the housing 
 Phi^T, equal and opposite to the shaft's.
 
 Rotor and housing then advance together in one Newmark system: this is the "condensed"
-strategy of numerics.md, exact in one pass, with no exchange iterations.
+strategy of docs/numerics.md, exact in one pass, with no exchange iterations.
 """
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def modal_omegas(modes, suspension_hz: float = 0.0) -> np.ndarray:
 def select_modes(modes, n_modes: int | None = None, f_max_hz: float | None = None):
     """The first ``n_modes`` modes (or those up to ``f_max_hz``), with the residual
     flexibility of the seats grown by what the dropped elastic modes carried:
-    G_res += sum over dropped i of phi_b,i phi_b,i^T / (m_i w_i^2) (numerics.md). A
+    G_res += sum over dropped i of phi_b,i phi_b,i^T / (m_i w_i^2) (docs/numerics.md). A
     degenerate pair is never cut in half by ``f_max_hz``; the rigid-body modes are always
     kept."""
     f = np.asarray(modes.frequencies_hz, float)
@@ -73,7 +73,7 @@ def housing_block(modes, seats=None, residual_flexibility: bool = False,
     z massless DOFs ``housing.res<k>.u`` [m] along the eigenvectors V of G_res (the
     exposed seats' residual flexibility, coupled between seats) with stiffness
     1 / eigenvalue. A seat then moves as phi_b q + r, so the modes left out act in series
-    with its bearing (numerics.md, "Residual flexibility").
+    with its bearing (docs/numerics.md, "Residual flexibility").
 
     ``suspension_hz`` [Hz] and ``suspension_damping`` (ratio) put the rigid-body modes on
     a soft suspension; the default leaves them free.

@@ -1,6 +1,6 @@
 """Partitioned rotor-housing coupling: the rotor and the modal housing each solve their own
 Newmark step and exchange seat motion and bearing forces until the interface converges
-(numerics.md, "Rotor-housing coupling").
+(docs/numerics.md, "Rotor-housing coupling").
 
 One exchange (Dirichlet-Neumann):
 

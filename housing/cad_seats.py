@@ -104,7 +104,7 @@ def set_mesh_size(h: float, h_seat: float, seat_faces) -> None:
     gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 16)   # elements per 2 pi on bores
     gmsh.option.setNumber("Mesh.Algorithm3D", 1)              # Delaunay
     # Straight-sided tetrahedra: the P2 field lives on them. gmsh 4.8's curved P2 elements
-    # came out inverted on thin walls with holes (fenicsx.md).
+    # came out inverted on thin walls with holes (docs/fenicsx.md).
     gmsh.option.setNumber("Mesh.ElementOrder", 1)
 
 

@@ -1,7 +1,7 @@
 """Every dolfinx call whose spelling differs between Debian 12's dolfinx 0.5.2 and 0.9.
 
 The rest of housing/ calls these functions, never the changed dolfinx API, so supporting a
-newer dolfinx means changing this module alone (fenicsx.md has the table of differences).
+newer dolfinx means changing this module alone (docs/fenicsx.md has the table of differences).
 The functions here do nothing beyond translating; units are those of the caller.
 """
 from __future__ import annotations

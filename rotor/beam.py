@@ -28,7 +28,7 @@ def cowper_shear_coefficient(nu: float, hollow_ratio: float = 0.0) -> float:
     """Cowper's shear coefficient of a circular (hollow) section.
 
     ``hollow_ratio`` is d_inner / d_outer. For a solid section this is
-    6 (1 + nu) / (7 + 6 nu) (validation.md).
+    6 (1 + nu) / (7 + 6 nu) (docs/validation.md).
     """
     m2 = hollow_ratio ** 2
     return (6 * (1 + nu) * (1 + m2) ** 2) / ((7 + 6 * nu) * (1 + m2) ** 2 + (20 + 12 * nu) * m2)

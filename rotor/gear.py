@@ -7,7 +7,7 @@ Relative displacement on the pitch circle (paper Eq. 4):
 Dynamic backlash B = B0 + Delta B (Eq. 7), where Delta B comes from the translations and
 bending rotations of both members. Regimes: forward impact S >= B_f, reverse impact
 S <= -B_r, free flight in between. Each flank has its own direction m of the force on the
-gear, per unit tangential load W_t (grinder.md): tangential +-t plus the separating part
+gear, per unit tangential load W_t (docs/grinder.md): tangential +-t plus the separating part
 tan(alpha) s_hat (radial tan(alpha) cos(gamma) and axial tan(alpha) sin(gamma) on each
 member). The penetration of a flank is the relative displacement of the two contact points
 along its m, so that

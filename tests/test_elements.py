@@ -18,7 +18,7 @@ def one_node_shaft():
 
 
 def test_bilinear_axial_bearing_follows_paper_eq14_and_is_continuous():
-    """Paper Eq. 14 in the continuous form of grinder.md: f = k1 e up to a, then
+    """Paper Eq. 14 in the continuous form of docs/grinder.md: f = k1 e up to a, then
     sign(e) (k1 a + k2 (|e| - a)). The model's axial force (linear K part plus the
     nonlinear element) equals it at every e, the element's force is minus the gradient of
     its potential (central differences, 1e-6), and it is odd in e."""
@@ -63,7 +63,7 @@ def test_motor_torque_follows_paper_eq1():
 
 
 def test_fan_loss_is_quadratic_and_brush_loss_linear_in_speed():
-    """Loss elements (grinder.md): fan torque -c w|w|, brush torque -c w, both opposing the
+    """Loss elements (docs/grinder.md): fan torque -c w|w|, brush torque -c w, both opposing the
     rotation in either direction; checked through the assembled model's forces."""
     shaft = one_node_shaft()
     fan, brush = Loss("fan", "s", 0.05, "quadratic", 7.5e-8), Loss("brush", "s", 0.05, "linear", 1e-5)
@@ -98,7 +98,7 @@ def test_failing_step_recovers_by_halving():
 
 
 def test_iterations_per_step_stay_flat_as_dt_shrinks():
-    """numerics.md: a relative convergence test keeps the iterations per step flat as dt
+    """docs/numerics.md: a relative convergence test keeps the iterations per step flat as dt
     falls (an absolute one rose from 1.85 to 43 from 1e-5 to 3e-7 s). grinder-rigid's
     first 3 ms: mean iterations at dt = 3e-7 s no more than at 1e-5 s (+0.2)."""
     from coupling.scene.build import build_rotor

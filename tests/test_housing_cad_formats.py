@@ -26,7 +26,7 @@ def test_block_from_brep_and_step_has_the_same_modes(tmp_path):
     """BREP (in m) and STEP (in mm, converted on import) of one block give the same modes to
     1e-5 (the meshes differ only through the unit conversion's round-off), six rigid-body modes,
     and a first elastic mode near the free-free beam value: bending across the 20 mm
-    thickness, omega = 4.730^2 sqrt(E I / (rho A L^4)) (validation.md), within 2% and below
+    thickness, omega = 4.730^2 sqrt(E I / (rho A L^4)) (docs/validation.md), within 2% and below
     it (shear and rotary inertia lower it by about 1% at L/t = 20)."""
     from housing.pipeline import compute_modes
     from housing.request import Material, ModesRequest

@@ -86,7 +86,7 @@ def test_builtin_scenes_are_addressable_by_name_and_path():
 
 
 def test_grinder_no_load_speed_is_where_the_model_torques_balance():
-    """grinder.md: the no-load speed settles near 1255 rad/s. Reference: the root of
+    """docs/grinder.md: the no-load speed settles near 1255 rad/s. Reference: the root of
     T_s (1 - w/w0) = brush + fan + windage reflected through 14/35, from the scene's values.
     The model itself, turning rigidly at that speed with the motor's mean torque
     (pulsation off), must have zero net drive torque (1e-9 of the motor torque)."""

@@ -246,7 +246,7 @@ def summarize(result: Result, stats, steady_window_s: float = 0.5) -> dict:
         out[f"{prefix}max_abs_S_m"] = float(np.max(np.abs(result.signals[f"{name}_S_m"])))
     lateral = housing_lateral_accel(result)
     if lateral:
-        # The largest lateral (y, z: across the armature, grinder.md) acceleration magnitude
+        # The largest lateral (y, z: across the armature, docs/grinder.md) acceleration magnitude
         # at any sensor in the steady window, and each sensor's components.
         out["max_housing_accel_mps2"] = max(float(np.max(a[steady])) for a in lateral.values())
         for sensor in lateral:

@@ -1,4 +1,4 @@
-"""Error against run time (``gears study accuracy``; numerics.md, "Error against run time").
+"""Error against run time (``gears study accuracy``; docs/numerics.md, "Error against run time").
 
 A ladder of problems with trustworthy references:
 

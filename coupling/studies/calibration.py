@@ -1,5 +1,5 @@
 """Calibration of at most two least-known parameters against the paper's two impact-force
-figures (``gears study calibrate``; grinder.md: the motor's stall torque T_s and one loss
+figures (``gears study calibrate``; docs/grinder.md: the motor's stall torque T_s and one loss
 coefficient, against about 240 N just after switch-on and about 30 N in steady rotation).
 
 A grid of (T_s, loss coefficient) is run in full; each case is scored by

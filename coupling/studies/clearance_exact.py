@@ -2,7 +2,7 @@
 accuracy study (coupling.studies.accuracy) and of the tests.
 
 A relative coordinate S between stops at +-B, contact spring with natural frequency omega
-and contact-only damping ratio zeta (validation.md). Every regime is linear, so each piece
+and contact-only damping ratio zeta (docs/validation.md). Every regime is linear, so each piece
 is closed form; the switch times are found by root finding to machine precision. The
 no-pull convention of the gear element is part of the law: a contact ends when the
 total force k x + c x' reaches zero, which for zeta = 0 is x = 0.

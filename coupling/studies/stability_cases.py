@@ -339,7 +339,7 @@ CASES: list[Case] = [
     Case("near-grazing", "Amplitude 1e-3 above B0: contacts 0.29 um deep, lasting about "
          "14 steps, entered at a small approach speed.", grazing(1e-3)),
     Case("undamped-long-run", "Zero damping, no drive, 1 s of rattle (about 184 impacts): "
-         "the energy residual must stay bounded, O(dt^2) (numerics.md).", undamped_long_run),
+         "the energy residual must stay bounded, O(dt^2) (docs/numerics.md).", undamped_long_run),
     Case("large-step-wdt-1", "Steps at omega_contact dt = 1: each contact lasts about three "
          "steps.", large_steps(1.0)),
     Case("large-step-wdt-3", "omega_contact dt = 3: a contact lasts about one step.",

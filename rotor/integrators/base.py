@@ -5,7 +5,7 @@ its iteration does not converge. :func:`integrate` owns the loop: it halves fail
 keeps the energy audit, calls the output callback after every step and stops with an
 :class:`IntegrationError` (carrying the time and the reason) when a step still fails.
 
-Energy audit (numerics.md): E = T + V (linear springs and nonlinear potentials), and
+Energy audit (docs/numerics.md): E = T + V (linear springs and nonlinear potentials), and
 W = integral of the non-conservative forces (damping, motor, losses) by the trapezoidal
 rule; the residual E(t) - E(0) - W(t) is zero for an exact solution.
 """

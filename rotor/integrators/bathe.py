@@ -1,4 +1,4 @@
-"""Bathe's composite scheme (Bathe & Baig 2005; numerics.md, "Schemes worth having beside it").
+"""Bathe's composite scheme (Bathe & Baig 2005; docs/numerics.md, "Schemes worth having beside it").
 
 Each step dt is two sub-steps:
 

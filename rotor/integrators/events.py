@@ -1,4 +1,4 @@
-"""Newmark's method with contact-event location (numerics.md, "Contact events").
+"""Newmark's method with contact-event location (docs/numerics.md, "Contact events").
 
 A switch of a nonlinear element's discrete state (a gear flank's onset or no-pull
 lift-off, a bilinear bearing's knee) makes the force law non-smooth inside a step; a

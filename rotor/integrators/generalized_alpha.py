@@ -1,5 +1,5 @@
 """Generalized-alpha (Chung & Hulbert 1993), in the convention that weights the OLD values
-(numerics.md, "Schemes worth having beside it").
+(docs/numerics.md, "Schemes worth having beside it").
 
 Kinematics, as Newmark's, written in the step increment Delta = q1 - q0:
 

@@ -1,7 +1,7 @@
 """Newmark's method, iterated each step until the unbalanced force is small (paper Sec. 2.5).
 
 Kinematics, written in the step increment Delta = q1 - q0 (round-off then stays at the
-size of the step, not of the accumulated rotation angle; see numerics.md):
+size of the step, not of the accumulated rotation angle; see docs/numerics.md):
 
     a1 = (Delta - dt v0) / (beta dt^2) - (1 / (2 beta) - 1) a0
     v1 = v0 + dt ((1 - gamma) a0 + gamma a1)
@@ -15,7 +15,7 @@ continuously with the state (fan loss, motor slope, gyroscopic, pitch-error slop
 out of K_eff: a modified Newton iteration, which still converges fast because they are
 small beside M / (beta dt^2).
 
-Convergence is relative (numerics.md): per DOF group (translations, bending rotations,
+Convergence is relative (docs/numerics.md): per DOF group (translations, bending rotations,
 torsion), the residual is compared with the largest force term of that group, and the last
 correction with the step increment.
 """
@@ -118,7 +118,7 @@ class NewmarkStepper:
 
     def _roundoff(self, delta, s0, q1, v1, dt):
         """Round-off level of the residual, row by row: eps times the size of the terms
-        before they cancel (numerics.md: it grows like m eps |x| / (beta dt^2))."""
+        before they cancel (docs/numerics.md: it grows like m eps |x| / (beta dt^2))."""
         aM, aC, aK = self._abs
         b = self.beta
         acc = (np.abs(delta) + dt * np.abs(s0.v)) / (b * dt * dt) + (0.5 / b) * np.abs(s0.a)
