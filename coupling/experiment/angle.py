@@ -177,6 +177,34 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
     them, unless ``refine`` is False, the waveform's phase refines the angle at every
     sample (:func:`_phase_refinement`). Repairs and doubtful stretches are reported through
     ``say`` and kept in the result; what cannot be told apart is an error."""
+    t, u = _checked_signal(t, u, name)
+    amplitude = np.percentile(np.abs(u - np.median(u)), 95)
+    # The trigger's floor: clear of the white noise (6 sigma: no crossing of its own in a
+    # record's length) and of what it does not see, a slow interference (mains hum) or a
+    # bias, up to a tenth of the amplitude; never above the fixed 0.3 of the amplitude
+    # that a constant-amplitude signal gets.
+    floor = min(max(6.0 * _noise_floor(u), 0.1 * amplitude), 0.3 * amplitude)
+    u, offset, hyst, up = _without_offset(u, amplitude, floor, name)
+    half_window = _crossing_half_window(t, u, up, name)
+    times = _refine(t, u, up, half_window)
+    down = _refine(t, -u, _schmitt(u, hyst, rising=False), half_window)
+    times, dropped, doubled = _repair(times, down, name)
+    angles = 2 * np.pi / teeth * np.arange(len(times))
+    out = PickupAngle(times, angles, dropped, doubled, offset=float(offset))
+    out.unknown = _weak_teeth(t, u, times, dropped)
+    # A faint period that is already unknown (a bad tooth, a standstill) is said once.
+    out.faint = [f for f in _faint_teeth(t, u, times, dropped) if f not in out.unknown]
+    out.amplitude = float(np.median(_tooth_sizes(t, u, times)))   # the waveform's refines it
+    if refine:
+        _phase_refinement(t, u, teeth, out, down)
+    if say:
+        _tell_doubts(out, name, say)
+    return out
+
+
+def _checked_signal(t, u, name: str):
+    """``t`` [s] and ``u`` [V] as float arrays, or a GearsInputError naming ``name``:
+    at least 16 samples, finite, at increasing times."""
     t, u = np.asarray(t, float), np.asarray(u, float)
     if not np.all(np.isfinite(t)):
         raise GearsInputError(f"{name}: a time is not a number (sample "
@@ -187,12 +215,13 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
     if bad.any():
         raise GearsInputError(f"{name}: the signal is not a number at t = "
                               f"{t[np.argmax(bad)]:.6g} s ({int(bad.sum())} samples)")
-    amplitude = np.percentile(np.abs(u - np.median(u)), 95)
-    # The trigger's floor: clear of the white noise (6 sigma: no crossing of its own in a
-    # record's length) and of what it does not see, a slow interference (mains hum) or a
-    # bias, up to a tenth of the amplitude; never above the fixed 0.3 of the amplitude
-    # that a constant-amplitude signal gets.
-    floor = min(max(6.0 * _noise_floor(u), 0.1 * amplitude), 0.3 * amplitude)
+    return t, u
+
+
+def _without_offset(u, amplitude: float, floor: float, name: str):
+    """(u with its offset removed [V] (u itself when the offset is under 1e-3 of the
+    amplitude), the offset [V], the trigger's hysteresis at every sample [V], the indices
+    of the upward crossings)."""
     offset = np.median(u)
     for _ in range(3):
         # A WAV file's unsigned samples sit at mid-range, a pickup's conditioning may add
@@ -223,6 +252,13 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
         u = u - offset
         hyst = _local_hysteresis(u, floor)
         up = _schmitt(u, hyst)
+    return u, offset, hyst, up
+
+
+def _crossing_half_window(t, u, up, name: str) -> float:
+    """Half the window [s] of the cubic fitted around each crossing: an eighth of the
+    median tooth period. A GearsInputError when the fastest tooth periods (the 2nd
+    percentile) hold fewer than MIN_SAMPLES_PER_TOOTH samples."""
     rough = _root(t, u, up)
     fs = 1.0 / np.median(np.diff(t))
     samples_per_tooth = fs * np.median(np.diff(rough))
@@ -234,39 +270,30 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
             f"{MIN_SAMPLES_PER_TOOTH} are needed: sample at "
             f"{MIN_SAMPLES_PER_TOOTH * fs / fastest:.4g} Hz or more (or, if the member "
             "turns slower than that, noise or interference crosses zero: check the signal)")
-    half_window = 0.125 / fs * samples_per_tooth
-    times = _refine(t, u, up, half_window)
-    down = _refine(t, -u, _schmitt(u, hyst, rising=False), half_window)
-    times, dropped, doubled = _repair(times, down, name)
-    angles = 2 * np.pi / teeth * np.arange(len(times))
-    out = PickupAngle(times, angles, dropped, doubled, offset=float(offset))
-    out.unknown = _weak_teeth(t, u, times, dropped)
-    # A faint period that is already unknown (a bad tooth, a standstill) is said once.
-    out.faint = [f for f in _faint_teeth(t, u, times, dropped) if f not in out.unknown]
-    out.amplitude = float(np.median(_tooth_sizes(t, u, times)))   # the waveform's refines it
-    if refine:
-        _phase_refinement(t, u, teeth, out, down)
-    if say:
-        if dropped or doubled:
-            say(f"{name}: repaired {len(dropped)} dropped and {len(doubled)} doubled tooth "
-                "passes (times in the report)")
-        if out.waveform_distortion > DISTORTION_LIMIT:
-            say(f"{name}: the waveform departs from a sine by "
-                f"{100 * out.waveform_distortion:.2g} % RMS: the angle between tooth passes "
-                "is interpolated through them, not read from the waveform (it resolves "
-                "only motion slower than the tooth-pass rate)")
-        if out.faint:
-            say(f"{name}: the amplitude is under half its median over "
-                f"{describe_intervals(out.faint)} (a variable-reluctance pickup at low "
-                "speed?): the tooth passes are counted there, the angle between them is "
-                "left unknown")
-        if out.unknown:
-            a, b = out.unknown[0]
-            say(f"{name}: {len(out.unknown)} tooth periods with a weak or one-sided waveform "
-                "(a standstill, a reversal or a bad tooth: a pickup cannot see the "
-                f"direction), the first from {a:.6g} to {b:.6g} s; the angle is left unknown "
-                "there, and the count after them may be off by whole teeth")
-    return out
+    return 0.125 / fs * samples_per_tooth
+
+
+def _tell_doubts(out: PickupAngle, name: str, say) -> None:
+    """Say what was repaired and what is doubtful in ``out``."""
+    if out.dropped or out.doubled:
+        say(f"{name}: repaired {len(out.dropped)} dropped and {len(out.doubled)} doubled "
+            "tooth passes (times in the report)")
+    if out.waveform_distortion > DISTORTION_LIMIT:
+        say(f"{name}: the waveform departs from a sine by "
+            f"{100 * out.waveform_distortion:.2g} % RMS: the angle between tooth passes "
+            "is interpolated through them, not read from the waveform (it resolves "
+            "only motion slower than the tooth-pass rate)")
+    if out.faint:
+        say(f"{name}: the amplitude is under half its median over "
+            f"{describe_intervals(out.faint)} (a variable-reluctance pickup at low "
+            "speed?): the tooth passes are counted there, the angle between them is "
+            "left unknown")
+    if out.unknown:
+        a, b = out.unknown[0]
+        say(f"{name}: {len(out.unknown)} tooth periods with a weak or one-sided waveform "
+            "(a standstill, a reversal or a bad tooth: a pickup cannot see the "
+            f"direction), the first from {a:.6g} to {b:.6g} s; the angle is left unknown "
+            "there, and the count after them may be off by whole teeth")
 
 
 def _repair(times, down, name):
