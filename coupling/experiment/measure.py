@@ -151,8 +151,6 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
     through the passes (steadier when nothing fast happens and the signal is noisy).
     ``columns`` / ``channels``: which CSV columns or WAV channels hold what
     (pickups.read_signals)."""
-    import h5py
-
     signals_path = Path(signals_path)
     info.check(str(signals_path))
     sig = read_signals(signals_path, columns, channels)
@@ -168,28 +166,52 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
                               reference_m)
     warnings = _consistency(t, S, info)
     for name, p in (("pinion", pinion), ("gear", gear)):
-        if p.waveform_distortion > DISTORTION_LIMIT:
-            warnings.append(f"{name}: the waveform departs from a sine by "
-                            f"{100 * p.waveform_distortion:.2g} % RMS: the angle between "
-                            "tooth passes is interpolated through them (it resolves only "
-                            "motion slower than the tooth-pass rate)")
-        if p.faint:
-            warnings.append(f"{name}: the amplitude is under half its median over "
-                            f"{describe_intervals(p.faint)} (a variable-reluctance pickup "
-                            "at low speed?): S is left unknown there; the teeth are still "
-                            "counted" + ("; for such a pickup --passes-only is steadier (its "
-                                         "amplitude's ripple within a tooth reads as phase)"
-                                         if waveform_phase else ""))
-        if p.unknown:
-            warnings.append(f"{name}: {len(p.unknown)} tooth periods with a weak or one-sided "
-                            f"waveform from t = {p.unknown[0][0]:.6g} s (a standstill, a "
-                            "reversal or a bad tooth): S is left unknown there, and the count "
-                            "after them may be off by whole teeth")
+        warnings += _channel_warnings(name, p, waveform_phase)
     for w in warnings:
         say(f"{where}: warning: {w}")
+    report = _report(signals_path, t, S, info, reference_m, pinion, gear, warnings)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = [out_dir / "measured.h5", out_dir / "measure.json"]
+    _write_measured(files[0], t, S, pinion, gear, sig.get("accel_m_per_s2"), accel_scale,
+                    info, reference_m, signals_path.name, warnings)
+    if plots:
+        files += _plots(t, S, pinion, gear, info, out_dir)
+    report["files"] = [p.name for p in files]
+    files[1].write_text(json.dumps(report, indent=2) + "\n")
+    return report
+
+
+def _channel_warnings(name: str, p: PickupAngle, waveform_phase: bool) -> list[str]:
+    """What one channel's angle doubts: a waveform that is no sine, faint and weak teeth."""
+    out = []
+    if p.waveform_distortion > DISTORTION_LIMIT:
+        out.append(f"{name}: the waveform departs from a sine by "
+                   f"{100 * p.waveform_distortion:.2g} % RMS: the angle between "
+                   "tooth passes is interpolated through them (it resolves only "
+                   "motion slower than the tooth-pass rate)")
+    if p.faint:
+        out.append(f"{name}: the amplitude is under half its median over "
+                   f"{describe_intervals(p.faint)} (a variable-reluctance pickup "
+                   "at low speed?): S is left unknown there; the teeth are still "
+                   "counted" + ("; for such a pickup --passes-only is steadier (its "
+                                "amplitude's ripple within a tooth reads as phase)"
+                                if waveform_phase else ""))
+    if p.unknown:
+        out.append(f"{name}: {len(p.unknown)} tooth periods with a weak or one-sided "
+                   f"waveform from t = {p.unknown[0][0]:.6g} s (a standstill, a "
+                   "reversal or a bad tooth): S is left unknown there, and the count "
+                   "after them may be off by whole teeth")
+    return out
+
+
+def _report(signals_path: Path, t, S, info: MeshInfo, reference_m, pinion: PickupAngle,
+            gear: PickupAngle, warnings: list[str]) -> dict:
+    """measure.json's content (without the files): the record, S's span and size [m],
+    each channel's tooth passes and doubts, the warnings."""
     known = np.isfinite(S)
     fs = 1.0 / np.median(np.diff(t))
-    report = {
+    return {
         "source": str(signals_path), "samples": int(len(t)), "sample_rate_Hz": float(fs),
         "duration_s": float(t[-1] - t[0]), "mesh": asdict(info),
         "S_reference": "mean removed" if reference_m is None else f"mean at {reference_m} m",
@@ -204,18 +226,25 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
                   "dropped/doubled pulses repaired when unambiguous, the angle between "
                   "passes from the waveform's phase (coupling.experiment.phase)",
     }
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files = [out_dir / "measured.h5", out_dir / "measure.json"]
-    with h5py.File(files[0], "w") as f:
+
+
+def _write_measured(path: Path, t, S, pinion: PickupAngle, gear: PickupAngle, accel,
+                    accel_scale: float, info: MeshInfo, reference_m, source: str,
+                    warnings: list[str]) -> None:
+    """measured.h5: S [m], both angles [rad] and speeds [rad/s] at the sample times [s]
+    (and the accelerometer channel ``accel`` times ``accel_scale`` [m/s^2] when there is
+    one), each with its unit; the mesh, the reference, the source file's name and what
+    made S doubtful as attributes."""
+    import h5py
+
+    with h5py.File(path, "w") as f:
         data = {"time_s": (t, "s"), "S_m": (S, "m"),
                 "pinion_angle_rad": (pinion.angle(t), "rad"),
                 "gear_angle_rad": (gear.angle(t), "rad"),
                 "pinion_speed_rad_per_s": (_speed_at(t, pinion), "rad/s"),
                 "gear_speed_rad_per_s": (_speed_at(t, gear), "rad/s")}
-        if "accel_m_per_s2" in sig:
-            data["accel_m_per_s2"] = (accel_scale * np.asarray(sig["accel_m_per_s2"], float),
-                                      "m/s^2")
+        if accel is not None:
+            data["accel_m_per_s2"] = (accel_scale * np.asarray(accel, float), "m/s^2")
         for name, (values, unit) in data.items():
             f.create_dataset(name, data=values, compression="gzip",
                              compression_opts=4).attrs["unit"] = unit
@@ -223,17 +252,12 @@ def measure(signals_path, out_dir, info: MeshInfo, reference_m: float | None = N
             if v is not None:
                 f.attrs[k] = v
         f.attrs["reference"] = "mean" if reference_m is None else "level"
-        f.attrs["source"] = signals_path.name
+        f.attrs["source"] = source
         # What made S doubtful, for `gears compare` to say (JSON: HDF5 attributes hold no
         # lists of pairs).
         f.attrs["warnings"] = json.dumps(warnings)
         f.attrs["unknown_intervals_s"] = json.dumps(
             sorted([list(x) for p in (pinion, gear) for x in p.unknown + p.faint]))
-    if plots:
-        files += _plots(t, S, pinion, gear, info, out_dir)
-    report["files"] = [p.name for p in files]
-    files[1].write_text(json.dumps(report, indent=2) + "\n")
-    return report
 
 
 def _plots(t, S, pinion, gear, info: MeshInfo, out_dir: Path) -> list[Path]:
