@@ -275,6 +275,65 @@ def compare(result_path, measured_path, out_dir, *, gear=None, backlash_m=None,
     Returns the metrics (also written as ``compare.json``); ``metrics["files"]`` names the
     files written. Bad input raises GearsInputError.
     """
+    sim_path, meas_path, result, gear, accel_name, m, measure_warnings = _inputs(
+        result_path, measured_path, gear, accel_signal, say)
+    B0 = _backlash(backlash_m, result, gear, m, sim_path)
+    _check_teeth(result, gear, m, say)
+    out = _out_dir(out_dir)
+    t_sim = result.t
+    t0, t1 = _window(window_s, t_sim, m, sim_path)
+    tc, S_meas, S_name, S_sim = _common_S(result, gear, m, t0, t1, S_signal, sim_path,
+                                          meas_path)
+    dt_sim = float(np.median(np.diff(t_sim)))
+    rev_sim, rev_sim_source = _sim_revolutions(result, gear, t0, t1, say)
+    rev_meas, rev_meas_source = _measured_revolutions(m, t0, t1, say)
+    contact, c_meas = _contact_part(result, gear, m.reference, S_sim, S_meas, B0, t0, t1,
+                                    rev_sim, rev_meas)
+    metrics = {"gear": gear, "inputs": {"result": str(sim_path), "measured": str(meas_path)},
+               "S_signal": S_name, "measurement_warnings": measure_warnings,
+               "window_s": [t0, t1], "B0_m": B0, "reference": m.reference,
+               "samples": int(len(tc)),
+               "sample_rate_Hz": {"simulated": 1.0 / dt_sim,
+                                  "measured": 1.0 / float(np.median(np.diff(m.t)))},
+               **_S_metrics(S_sim, S_meas, B0, m.reference),
+               "pinion_revolutions": {"simulated": rev_sim, "measured": rev_meas},
+               "pinion_revolutions_source": {"simulated": rev_sim_source,
+                                             "measured": rev_meas_source},
+               "contact": contact}
+
+    accel, accel_plot = _accel_if_both(result, accel_name, m, t0, t1, dt_sim, sim_path,
+                                       meas_path, say)
+    if accel is not None:
+        metrics.update(accel)
+
+    files = _write_plots(out, gear, tc, S_sim, S_meas, B0, m.reference, c_meas, accel_plot,
+                         metrics["accel_signal"] if accel else None)
+    files.append("compare.json")
+    metrics["files"] = files
+    metrics = _clean(metrics)
+    (out / "compare.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    say(f"compare: {gear} over [{t0:g}, {t1:g}] s, S RMS difference "
+        f"{metrics['S_rms_difference_over_B0']:.3g} B0; {len(files)} files in {out}")
+    return metrics
+
+
+def _accel_if_both(result, accel_name, m: Measured, t0: float, t1: float, dt_sim: float,
+                   sim_path, meas_path, say):
+    """:func:`_accel_part` when both records have an acceleration, else (None, None) and
+    a note saying which one has none."""
+    if m.accel is None:
+        say(f"{meas_path} has no accel_m_per_s2: acceleration not compared")
+    elif accel_name is None:
+        say(f"{sim_path} has no housing acceleration: acceleration not compared")
+    else:
+        return _accel_part(result, accel_name, m, t0, t1, dt_sim, say)
+    return None, None
+
+
+def _inputs(result_path, measured_path, gear, accel_signal, say):
+    """(result.h5's path, measured.h5's path, the Result, the gear mesh's name, the
+    simulated acceleration's name or None, the Measured, the measurement's warnings, each
+    said again), each input checked."""
     sim_path = _locate(result_path, "result.h5", "a run folder with result.h5 or a "
                        "result.h5 written by `gears run`")
     meas_path = _locate(measured_path, "measured.h5", "a measure folder with measured.h5 "
@@ -290,12 +349,14 @@ def compare(result_path, measured_path, out_dir, *, gear=None, backlash_m=None,
     measure_warnings = json.loads(_text(m.attrs.get("warnings", "[]")) or "[]")
     for w in measure_warnings:
         say(f"{meas_path}: the measurement carries a warning: {w}")
-    B0 = _backlash(backlash_m, result, gear, m, sim_path)
-    _check_teeth(result, gear, m, say)
-    out = _out_dir(out_dir)
-    t_sim = result.t
-    t0, t1 = _window(window_s, t_sim, m, sim_path)
+    return sim_path, meas_path, result, gear, accel_name, m, measure_warnings
 
+
+def _common_S(result, gear: str, m: Measured, t0: float, t1: float, S_signal, sim_path,
+              meas_path):
+    """(the common times [s]: the measured ones inside [t0, t1] where S is known, the
+    measured S there [m], the simulated S's signal name, the simulated S interpolated
+    onto them [m])."""
     common = (m.t >= t0) & (m.t <= t1) & np.isfinite(m.S)
     if common.sum() < 2:
         raise GearsInputError(f"window_s = ({t0:g}, {t1:g}) s: expected at least two "
@@ -304,19 +365,21 @@ def compare(result_path, measured_path, out_dir, *, gear=None, backlash_m=None,
     S_name = S_signal or f"{gear}_S_m"
     if S_name not in result.signals:
         raise GearsInputError(f"{sim_path}: no signal {S_name!r}; expected a simulated S [m]")
-    S_sim = np.interp(tc, t_sim, result.signals[S_name])
-    dt_sim = float(np.median(np.diff(t_sim)))
+    return tc, S_meas, S_name, np.interp(tc, result.t, result.signals[S_name])
 
-    # Contact: the measurement's centring, and the same for the simulation's S (apples to
-    # apples); the element's own state on the simulation's samples shows the estimator's
-    # error.
+
+def _contact_part(result, gear: str, reference: str, S_sim, S_meas, B0: float, t0: float,
+                  t1: float, rev_sim, rev_meas):
+    """(the contact patterns of the measured S, the simulated S and the element's own
+    contact state over [t0, t1], the measured S's centre c [m]).
+
+    The measurement's centring, and the same for the simulation's S (apples to apples);
+    the element's own state on the simulation's samples shows the estimator's error."""
     h = HYSTERESIS_OVER_B0 * B0
-    centred = m.reference == "mean"
+    centred = reference == "mean"
     c_meas = 0.5 * (S_meas.max() + S_meas.min()) if centred else 0.0
     c_sim = 0.5 * (S_sim.max() + S_sim.min()) if centred else 0.0
-    rev_sim, rev_sim_source = _sim_revolutions(result, gear, t0, t1, say)
-    rev_meas, rev_meas_source = _measured_revolutions(m, t0, t1, say)
-    in_window = (t_sim >= t0) & (t_sim <= t1)
+    in_window = (result.t >= t0) & (result.t <= t1)
     centring = "midrange of S over the window" if centred else "none (absolute level)"
     contact = {
         "rule": "forward when S - c >= B0, reverse when S - c <= -B0, held until S - c "
@@ -334,35 +397,4 @@ def compare(result_path, measured_path, out_dir, *, gear=None, backlash_m=None,
                 "samples": int(in_window.sum()),
                 **contact_pattern(result.signals[f"{gear}_contact_state"][in_window],
                                   rev_sim)}}}
-
-    metrics = {"gear": gear, "inputs": {"result": str(sim_path), "measured": str(meas_path)},
-               "S_signal": S_name, "measurement_warnings": measure_warnings,
-               "window_s": [t0, t1], "B0_m": B0, "reference": m.reference,
-               "samples": int(len(tc)),
-               "sample_rate_Hz": {"simulated": 1.0 / dt_sim,
-                                  "measured": 1.0 / float(np.median(np.diff(m.t)))},
-               **_S_metrics(S_sim, S_meas, B0, m.reference),
-               "pinion_revolutions": {"simulated": rev_sim, "measured": rev_meas},
-               "pinion_revolutions_source": {"simulated": rev_sim_source,
-                                             "measured": rev_meas_source},
-               "contact": contact}
-
-    accel, accel_plot = None, None
-    if m.accel is None:
-        say(f"{meas_path} has no accel_m_per_s2: acceleration not compared")
-    elif accel_name is None:
-        say(f"{sim_path} has no housing acceleration: acceleration not compared")
-    else:
-        accel, accel_plot = _accel_part(result, accel_name, m, t0, t1, dt_sim, say)
-    if accel is not None:
-        metrics.update(accel)
-
-    files = _write_plots(out, gear, tc, S_sim, S_meas, B0, m.reference, c_meas, accel_plot,
-                         metrics["accel_signal"] if accel else None)
-    files.append("compare.json")
-    metrics["files"] = files
-    metrics = _clean(metrics)
-    (out / "compare.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    say(f"compare: {gear} over [{t0:g}, {t1:g}] s, S RMS difference "
-        f"{metrics['S_rms_difference_over_B0']:.3g} B0; {len(files)} files in {out}")
-    return metrics
+    return contact, c_meas
