@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import math
 import statistics
 import time
@@ -319,20 +320,11 @@ def error_at_wall(rows, wall: float, key="err_S_over_B0") -> float:
     return float(np.exp(np.interp(math.log(wall), w, e)))
 
 
-def read_rows(path: Path) -> list[Row]:
-    """The rows of a results.csv written by :func:`write_report`."""
-    with open(path) as f:
-        out = []
-        for d in csv.DictReader(f):
-            num = {k: float(d[k]) for k in CSV_COLUMNS if k not in ("scene", "scheme", "status")}
-            out.append(Row(d["scene"], d["scheme"], num["dt"], num["wall_s"],
-                           num["err_S_over_B0"], num["err_peak_force_rel"], num["err_onset_s"],
-                           num["energy_residual"], num["iterations_per_step"],
-                           int(num["factorizations"]), int(num["steps"]), d["status"]))
-    return out
-
-
 def write_report(result: dict, out_dir: Path) -> list[Path]:
+    """Write the study's ``result`` (:func:`study`) into ``out_dir``: results.csv,
+    references.json, report.md and the plots work_precision.png (error against wall
+    time [s]) and convergence.png (error against dt [s]); returns the paths of the
+    report, the table and the plots."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -346,8 +338,6 @@ def write_report(result: dict, out_dir: Path) -> list[Path]:
         w.writerow(CSV_COLUMNS)
         for r in rows:
             w.writerow([getattr(r, c) for c in CSV_COLUMNS])
-    import json
-
     (out / "references.json").write_text(json.dumps(result["references"], indent=2) + "\n")
     scenes = list(dict.fromkeys(r.scene for r in rows))
     schemes = list(dict.fromkeys(r.scheme for r in rows))
@@ -357,62 +347,83 @@ def write_report(result: dict, out_dir: Path) -> list[Path]:
              "residual (largest over the run, relative). Wall time: median of repeated runs "
              "after a warm-up, Python engine, this machine.", ""]
     for scene in scenes:
-        ref = result["references"].get(scene, {})
-        lines += [f"## {scene}", "", f"Reference: {ref.get('kind', '?')}"
-                  + (f", confirmed by solve_ivp (DOP853, rtol 1e-12, events) to "
-                     f"{ref['confirmation_err_S_over_B0']:.2e} B0 in S and "
-                     f"{ref['confirmation_err_peak_rel']:.2e} in the peak force"
-                     if "confirmation_err_S_over_B0" in ref else "") + f"; {ref.get('onsets', 0)} "
-                  "contact onsets.", "",
-                  "| scheme | dt or rtol | wall [s] | S err / B0 | peak force err | onset err [s] "
-                  "| energy residual | it/step | factorizations |", "|---|---|---|---|---|---|---|---|---|"]
-        for r in rows:
-            if r.scene == scene:
-                lines.append(f"| {r.scheme} | {r.dt:.3g} | {r.wall_s:.3g} | {r.err_S_over_B0:.2e} "
-                             f"| {r.err_peak_force_rel:.2e} | {r.err_onset_s:.2e} | "
-                             f"{r.energy_residual:.1e} | {r.iterations_per_step:.2f} | "
-                             f"{r.factorizations} |")
-        lines += ["", "Observed order (slope of the S error against dt): " + ", ".join(
-            f"{s} {slope([r for r in rows if r.scene == scene and r.scheme == s]):.2f}"
-            for s in schemes if not s.startswith("solve_ivp")), ""]
-        base = sorted((r for r in rows if r.scene == scene and r.scheme == "newmark"
-                       and r.status == "ok"), key=lambda r: r.wall_s)
-        if base:
-            lines += ["At equal wall time: each scheme's S error interpolated (log-log along its "
-                      "dt ladder) at the wall times of plain Newmark's runs, as a ratio "
-                      "Newmark / scheme (> 1: more accurate than Newmark for the same time; "
-                      "blank outside the scheme's range of wall times):", "",
-                      "| Newmark dt | wall [s] | Newmark S err | " + " | ".join(
-                          s for s in schemes if s != "newmark") + " |",
-                      "|---|---|---|" + "---|" * (len(schemes) - 1)]
-            for r in base:
-                cells = []
-                for s in schemes:
-                    if s == "newmark":
-                        continue
-                    rs = [x for x in rows if x.scene == scene and x.scheme == s and x.status == "ok"]
-                    walls = [x.wall_s for x in rs]
-                    inside = rs and min(walls) <= r.wall_s <= max(walls)
-                    e = error_at_wall(rs, r.wall_s) if inside else math.nan
-                    cells.append(f"{r.err_S_over_B0 / e:.1f}" if e == e and e > 0 else "")
-                lines.append(f"| {r.dt:.3g} | {r.wall_s:.3g} | {r.err_S_over_B0:.2e} | "
-                             + " | ".join(cells) + " |")
-            lines.append("")
-        lines += ["Recommended settings (the fastest run that reaches each accuracy):", ""]
-        for target, key, what in ((1e-2, "err_S_over_B0", "S within 1 % of B0"),
-                                  (1e-3, "err_S_over_B0", "S within 0.1 % of B0"),
-                                  (1e-2, "err_peak_force_rel", "peak force within 1 %")):
-            ok = [r for r in rows if r.scene == scene and r.status == "ok"
-                  and getattr(r, key) <= target]
-            if ok:
-                r = min(ok, key=lambda r: r.wall_s)
-                lines.append(f"- {what}: {r.scheme} at {'rtol' if r.scheme.startswith('solve') else 'dt'}"
-                             f" = {r.dt:.3g} ({r.wall_s:.3g} s)")
-            else:
-                lines.append(f"- {what}: none of the runs")
-        lines.append("")
+        lines += _scene_section(scene, result["references"].get(scene, {}), rows, schemes)
     (out / "report.md").write_text("\n".join(lines) + "\n")
+    _plot_errors(plt, out, rows, scenes, schemes)
+    return [out / "report.md", out / "results.csv", out / "work_precision.png",
+            out / "convergence.png"]
 
+
+def _scene_section(scene: str, ref: dict, rows, schemes) -> list[str]:
+    """report.md's section of one problem: its reference, every run's errors, the
+    observed orders, the errors at equal wall time and the recommended settings."""
+    lines = [f"## {scene}", "", f"Reference: {ref.get('kind', '?')}"
+             + (f", confirmed by solve_ivp (DOP853, rtol 1e-12, events) to "
+                f"{ref['confirmation_err_S_over_B0']:.2e} B0 in S and "
+                f"{ref['confirmation_err_peak_rel']:.2e} in the peak force"
+                if "confirmation_err_S_over_B0" in ref else "") + f"; {ref.get('onsets', 0)} "
+             "contact onsets.", "",
+             "| scheme | dt or rtol | wall [s] | S err / B0 | peak force err | onset err [s] "
+             "| energy residual | it/step | factorizations |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r.scene == scene:
+            lines.append(f"| {r.scheme} | {r.dt:.3g} | {r.wall_s:.3g} | {r.err_S_over_B0:.2e} "
+                         f"| {r.err_peak_force_rel:.2e} | {r.err_onset_s:.2e} | "
+                         f"{r.energy_residual:.1e} | {r.iterations_per_step:.2f} | "
+                         f"{r.factorizations} |")
+    lines += ["", "Observed order (slope of the S error against dt): " + ", ".join(
+        f"{s} {slope([r for r in rows if r.scene == scene and r.scheme == s]):.2f}"
+        for s in schemes if not s.startswith("solve_ivp")), ""]
+    lines += _equal_wall_table(scene, rows, schemes)
+    lines += ["Recommended settings (the fastest run that reaches each accuracy):", ""]
+    for target, key, what in ((1e-2, "err_S_over_B0", "S within 1 % of B0"),
+                              (1e-3, "err_S_over_B0", "S within 0.1 % of B0"),
+                              (1e-2, "err_peak_force_rel", "peak force within 1 %")):
+        ok = [r for r in rows if r.scene == scene and r.status == "ok"
+              and getattr(r, key) <= target]
+        if ok:
+            r = min(ok, key=lambda r: r.wall_s)
+            lines.append(f"- {what}: {r.scheme} at {'rtol' if r.scheme.startswith('solve') else 'dt'}"
+                         f" = {r.dt:.3g} ({r.wall_s:.3g} s)")
+        else:
+            lines.append(f"- {what}: none of the runs")
+    lines.append("")
+    return lines
+
+
+def _equal_wall_table(scene: str, rows, schemes) -> list[str]:
+    """The table of each scheme's S error at plain Newmark's wall times [s], as ratios
+    Newmark / scheme; no lines when the problem has no plain Newmark run."""
+    base = sorted((r for r in rows if r.scene == scene and r.scheme == "newmark"
+                   and r.status == "ok"), key=lambda r: r.wall_s)
+    if not base:
+        return []
+    lines = ["At equal wall time: each scheme's S error interpolated (log-log along its "
+             "dt ladder) at the wall times of plain Newmark's runs, as a ratio "
+             "Newmark / scheme (> 1: more accurate than Newmark for the same time; "
+             "blank outside the scheme's range of wall times):", "",
+             "| Newmark dt | wall [s] | Newmark S err | " + " | ".join(
+                 s for s in schemes if s != "newmark") + " |",
+             "|---|---|---|" + "---|" * (len(schemes) - 1)]
+    for r in base:
+        cells = []
+        for s in schemes:
+            if s == "newmark":
+                continue
+            rs = [x for x in rows if x.scene == scene and x.scheme == s and x.status == "ok"]
+            walls = [x.wall_s for x in rs]
+            inside = rs and min(walls) <= r.wall_s <= max(walls)
+            e = error_at_wall(rs, r.wall_s) if inside else math.nan
+            cells.append(f"{r.err_S_over_B0 / e:.1f}" if e == e and e > 0 else "")
+        lines.append(f"| {r.dt:.3g} | {r.wall_s:.3g} | {r.err_S_over_B0:.2e} | "
+                     + " | ".join(cells) + " |")
+    lines.append("")
+    return lines
+
+
+def _plot_errors(plt, out: Path, rows, scenes, schemes) -> None:
+    """work_precision.png (S error against wall time [s]) and convergence.png (against
+    dt [s], with slopes 1 and 2), one panel per problem."""
     fig, axes = plt.subplots(1, len(scenes), figsize=(5 * len(scenes), 4.2), squeeze=False)
     fig2, axes2 = plt.subplots(1, len(scenes), figsize=(5 * len(scenes), 4.2), squeeze=False)
     for ax, ax2, scene in zip(axes[0], axes2[0], scenes):
@@ -443,5 +454,3 @@ def write_report(result: dict, out_dir: Path) -> list[Path]:
     fig2.savefig(out / "convergence.png", dpi=120)
     plt.close(fig)
     plt.close(fig2)
-    return [out / "report.md", out / "results.csv", out / "work_precision.png",
-            out / "convergence.png"]
