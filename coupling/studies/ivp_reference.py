@@ -51,13 +51,8 @@ def integrate_ivp(model, t_end: float, t_eval, q0=None, v0=None, method: str = "
     """Integrate ``model`` from rest (or q0, v0) at t = 0 to ``t_end`` [s], output at the
     sorted times ``t_eval``. ``atol`` defaults to rtol times a scale per DOF (1e-6 m for
     displacements, the initial speeds for velocities)."""
-    M = np.asarray(model.M, float)
-    if np.any(~np.any(M != 0.0, axis=1)):
-        raise ValueError("solve_ivp reference: the model has massless DOFs (static "
-                         "corrections); it needs M invertible")
+    system = _FirstOrder(model)
     n = model.n
-    Minv = np.linalg.inv(M)
-    MK, MC = Minv @ model.K, Minv @ model.C
     if q0 is None or v0 is None:
         q0, v0 = model.initial_state()
     y = np.concatenate([q0, v0]).astype(float)
@@ -65,17 +60,47 @@ def integrate_ivp(model, t_end: float, t_eval, q0=None, v0=None, method: str = "
     if atol is None:
         scale = np.concatenate([np.full(n, 1e-6), np.maximum(np.abs(v0), 1e-3)])
         atol = rtol * scale
-    switchers = [e for e in model.nonlinear if type(e).switching is not Nonlinear.switching]
-    counter = [0]
+    wall0 = time.perf_counter()
+    out_t, out_y, segments = _segments(system, y, t_end, t_eval, method, rtol, atol,
+                                       max_segments)
+    if t_eval.size and t_eval[0] == 0.0:
+        out_t.insert(0, np.array([0.0]))
+        out_y.insert(0, np.concatenate([q0, v0])[None, :])
+    T = np.concatenate(out_t) if out_t else np.zeros(0)
+    Y = np.concatenate(out_y) if out_y else np.zeros((0, 2 * n))
+    return IvpRun(T, Y[:, :n], Y[:, n:], segments, system.evaluations,
+                  time.perf_counter() - wall0)
 
-    def rhs(t, y, states):
-        counter[0] += 1
+
+class _FirstOrder:
+    """The model in first-order form, y = (q, v), y' = (v, M^-1 (f - C v - K q)), with the
+    nonlinear elements' discrete states held; counts its right-hand side's evaluations."""
+
+    def __init__(self, model):
+        M = np.asarray(model.M, float)
+        if np.any(~np.any(M != 0.0, axis=1)):
+            raise ValueError("solve_ivp reference: the model has massless DOFs (static "
+                             "corrections); it needs M invertible")
+        self.model, self.n = model, model.n
+        self.Minv = np.linalg.inv(M)
+        self.MK, self.MC = self.Minv @ model.K, self.Minv @ model.C
+        self.switchers = [e for e in model.nonlinear
+                          if type(e).switching is not Nonlinear.switching]
+        self.evaluations = 0
+
+    def rhs(self, t, y, states):
+        """y' at (t [s], y) under the held ``states``."""
+        self.evaluations += 1
+        n = self.n
         q, v = y[:n], y[n:]
-        return np.concatenate([v, Minv @ _held_force(model, states, t, q, v) - MC @ v - MK @ q])
+        return np.concatenate([v, self.Minv @ _held_force(self.model, states, t, q, v)
+                               - self.MC @ v - self.MK @ q])
 
-    def jacobian(states, t, y):
-        # The held regime's rank-one tangent terms (exact for the contact springs and the
-        # bearing branches); the slowly varying terms are left to Radau's Newton.
+    def jacobian(self, states, t, y):
+        """d y' / d y under the held ``states``: the held regime's rank-one tangent terms
+        (exact for the contact springs and the bearing branches); the slowly varying
+        terms are left to Radau's Newton."""
+        n, model = self.n, self.model
         q, v = y[:n], y[n:]
         _held_force(model, states, t, q, v)
         Kt, Ct = model.K.copy(), model.C.copy()
@@ -85,11 +110,11 @@ def integrate_ivp(model, t_end: float, t_eval, q0=None, v0=None, method: str = "
                 Ct += c * np.outer(u, w)
         J = np.zeros((2 * n, 2 * n))
         J[:n, n:] = np.eye(n)
-        J[n:, :n] = -Minv @ Kt
-        J[n:, n:] = -Minv @ Ct
+        J[n:, :n] = -self.Minv @ Kt
+        J[n:, n:] = -self.Minv @ Ct
         return J
 
-    def step_past(t, y):
+    def step_past(self, t, y, t_end):
         """(t + h, y + h y', states there): a tiny explicit step past a located switch.
 
         The root of a switching function is found to the solver's tolerance, on either
@@ -97,36 +122,47 @@ def integrate_ivp(model, t_end: float, t_eval, q0=None, v0=None, method: str = "
         -1e-14 instead of +0, and its next crossing would then go unseen. A step of
         h = 1e-9 t_end (a state error of O(h^2)) puts the restart strictly inside the
         new regime, whose states and signs are read there."""
+        n, model = self.n, self.model
         q, v = y[:n], y[n:]
         h = 1e-9 * max(t_end, 1e-12)
         # Which regime lies ahead (the position part of the step is h v in any regime),
         # then the step itself under that regime's law: under the old one, a force that
         # jumps at the switch (contact damping) would leave an O(h) error in v.
-        ahead = y + h * rhs(t, y, model.forces(t, q, v)[2])
+        ahead = y + h * self.rhs(t, y, model.forces(t, q, v)[2])
         states = model.forces(t + h, ahead[:n], ahead[n:])[2]
-        yn = y + h * rhs(t, y, states)
+        yn = y + h * self.rhs(t, y, states)
         return t + h, yn, model.forces(t + h, yn[:n], yn[n:])[2]
 
-    wall0 = time.perf_counter()
+
+def _events(switchers, y, n):
+    """The terminal events of the regime held at ``y``: each switching function, signed
+    positive in that regime (+1 where it is positive now), crossing downwards."""
+    g = _switching(switchers, y[:n], y[n:])
+    signs = np.where(g > 0, 1.0, -1.0)
+
+    def make_event(i):
+        def event(tt, yy, states=None):          # solve_ivp passes the held states too
+            return signs[i] * _switching(switchers, yy[:n], yy[n:])[i]
+        event.terminal, event.direction = True, -1.0
+        return event
+    return [make_event(i) for i in range(len(g))]
+
+
+def _segments(system: _FirstOrder, y, t_end: float, t_eval, method: str, rtol, atol,
+              max_segments: int):
+    """Integrate from y at t = 0 to ``t_end`` [s] one smooth segment at a time, each
+    with the states held and ended by the first switch; returns (the output times of
+    each segment, their states y, the number of segments)."""
+    model, n = system.model, system.n
     t, out_t, out_y, segments = 0.0, [], [], 0
     states = model.forces(0.0, y[:n], y[n:])[2]
     while t < t_end * (1 - 1e-15) and segments < max_segments:
         segments += 1
-        q, v = y[:n], y[n:]
-        g = _switching(switchers, q, v)
-        # Held-regime signs: +1 where the function is positive in this regime.
-        signs = np.where(g > 0, 1.0, -1.0)
-
-        def make_event(i):
-            def event(tt, yy, states=states):
-                return signs[i] * _switching(switchers, yy[:n], yy[n:])[i]
-            event.terminal, event.direction = True, -1.0
-            return event
-        events = [make_event(i) for i in range(len(g))]
+        events = _events(system.switchers, y, n)
         inside = t_eval[(t_eval > t) & (t_eval <= t_end)]
-        sol = solve_ivp(rhs, (t, t_end), y, method=method, t_eval=inside, events=events or None,
-                        rtol=rtol, atol=atol, args=(states,),
-                        **({"jac": lambda tt, yy, st: jacobian(st, tt, yy)}
+        sol = solve_ivp(system.rhs, (t, t_end), y, method=method, t_eval=inside,
+                        events=events or None, rtol=rtol, atol=atol, args=(states,),
+                        **({"jac": lambda tt, yy, st: system.jacobian(st, tt, yy)}
                            if method in ("Radau", "BDF", "LSODA") else {}))
         if sol.status < 0:
             raise RuntimeError(f"solve_ivp ({method}) failed at t = {t:.9g} s: {sol.message}")
@@ -135,12 +171,8 @@ def integrate_ivp(model, t_end: float, t_eval, q0=None, v0=None, method: str = "
             out_y.append(np.asarray(sol.y).T)
         if sol.status == 1:              # an event: switch the regime and go on
             hit = min((te[0], k) for k, te in enumerate(sol.t_events) if te.size)[1]
-            t, y, states = step_past(float(sol.t_events[hit][0]), sol.y_events[hit][0])
+            t, y, states = system.step_past(float(sol.t_events[hit][0]),
+                                            sol.y_events[hit][0], t_end)
         else:
             t = t_end
-    if t_eval.size and t_eval[0] == 0.0:
-        out_t.insert(0, np.array([0.0]))
-        out_y.insert(0, np.concatenate([q0, v0])[None, :])
-    T = np.concatenate(out_t) if out_t else np.zeros(0)
-    Y = np.concatenate(out_y) if out_y else np.zeros((0, 2 * n))
-    return IvpRun(T, Y[:, :n], Y[:, n:], segments, counter[0], time.perf_counter() - wall0)
+    return out_t, out_y, segments
