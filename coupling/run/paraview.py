@@ -154,8 +154,27 @@ def export_run(result, modes, out_dir, frame_interval_s: float, window_s=None,
     Without housing (or without a mesh in the modes file) only ``run_shafts.xdmf`` is
     written, and a ``run_housing`` pair left from an earlier export is removed.
     """
-    import meshio
+    t_states, q_states, dof_names = _stored_states(result, frame_interval_s)
+    t0, t1 = _check_window(window_s, t_states)
+    times = frame_times(t0, t1, frame_interval_s)
+    q_at = StateInterpolator(t_states, q_states)
 
+    out_dir = Path(out_dir).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows, numbers = modal_dofs(dof_names)
+    shapes = _housing_shapes(modes, rows, numbers, say)
+    if shapes is None:
+        for suffix in (".xdmf", ".h5"):
+            (out_dir / f"{HOUSING}{suffix}").unlink(missing_ok=True)
+    files = _write_frames(out_dir, times, q_at, result.layout,
+                          None if shapes is None else modes, shapes, rows, say)
+    log.info("exported %d frames over [%g, %g] s to %s", len(times), t0, t1, out_dir)
+    return files
+
+
+def _stored_states(result, frame_interval_s: float):
+    """(the stored states' times [s], their q (one row a state), the DOF names), checked
+    together with the frame interval [s]."""
     states = getattr(result, "states", None) or {}
     if len(states.get("time_s", ())) == 0:
         raise GearsInputError("the run has no stored states to export (set "
@@ -168,31 +187,35 @@ def export_run(result, modes, out_dir, frame_interval_s: float, window_s=None,
     if len(dof_names) != q_states.shape[1]:
         raise GearsInputError(f"the stored states have {q_states.shape[1]} DOFs but the "
                               f"result names {len(dof_names)}")
-    t0, t1 = _check_window(window_s, t_states)
-    times = frame_times(t0, t1, frame_interval_s)
-    q_at = StateInterpolator(t_states, q_states)
+    return t_states, q_states, dof_names
 
-    out_dir = Path(out_dir).resolve()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    rows, numbers = modal_dofs(dof_names)
-    shapes = None
-    if len(rows):
-        if modes is None:
-            raise GearsInputError(f"the run has a modal housing ({len(rows)} modal "
-                                  "coordinates): expected its modes file")
-        if int(modes.n_modes) != len(rows) or numbers.max() >= int(modes.n_modes):
-            raise GearsInputError(f"the modes file has {modes.n_modes} modes but the run "
-                                  f"{len(rows)}: expected the modes file of this run")
-        if len(modes.points) == 0 or len(modes.cells) == 0:
-            say("the housing's modes file has no mesh: only the shafts are exported")
-        else:
-            shapes = modes.mode_shapes if np.array_equal(numbers, np.arange(len(numbers))) \
-                else modes.mode_shapes[numbers]
-    if shapes is None:
-        for suffix in (".xdmf", ".h5"):
-            (out_dir / f"{HOUSING}{suffix}").unlink(missing_ok=True)
 
-    points, lines, dofs, frames = _shaft_lines(result.layout)
+def _housing_shapes(modes, rows, numbers, say):
+    """The mode shapes (modes, N, 3) of the run's modal coordinates (``rows`` in q, mode
+    ``numbers``), or None when the run has none or the modes file has no mesh (said).
+    A run with modal coordinates needs the modes file it ran with."""
+    if not len(rows):
+        return None
+    if modes is None:
+        raise GearsInputError(f"the run has a modal housing ({len(rows)} modal "
+                              "coordinates): expected its modes file")
+    if int(modes.n_modes) != len(rows) or numbers.max() >= int(modes.n_modes):
+        raise GearsInputError(f"the modes file has {modes.n_modes} modes but the run "
+                              f"{len(rows)}: expected the modes file of this run")
+    if len(modes.points) == 0 or len(modes.cells) == 0:
+        say("the housing's modes file has no mesh: only the shafts are exported")
+        return None
+    return modes.mode_shapes if np.array_equal(numbers, np.arange(len(numbers))) \
+        else modes.mode_shapes[numbers]
+
+
+def _write_frames(out_dir: Path, times, q_at, layout: dict, modes, shapes, rows,
+                  say) -> list[Path]:
+    """Write the shafts' (and, when ``shapes`` is not None, the housing's) time series
+    at the frame ``times`` [s], q from ``q_at``; returns the paths written."""
+    import meshio
+
+    points, lines, dofs, frames = _shaft_lines(layout)
     files = []
     started = last = time.perf_counter()
     # meshio names the HDF5 file in the XDMF as given; writing from inside the folder keeps
@@ -223,5 +246,4 @@ def export_run(result, modes, out_dir, frame_interval_s: float, window_s=None,
                 last = now
                 say(f"ParaView export: frame {k + 1} of {len(times)} (t = {t:.6g} s), "
                     f"{now - started:.0f} s")
-    log.info("exported %d frames over [%g, %g] s to %s", len(times), t0, t1, out_dir)
     return files
