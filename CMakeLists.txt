@@ -14,8 +14,20 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
-set(GEARS_KERNEL_SOURCES rotor/kernel/gears_kernel.cpp rotor/kernel/gears_kernel.h)
-add_library(gears_kernel SHARED rotor/kernel/gears_kernel.cpp)
+# Every file of rotor/kernel, in this order (rotor/native.py's SOURCES is the same list: the
+# source hash below covers them all).
+set(GEARS_KERNEL_SOURCES
+  rotor/kernel/abi.cpp
+  rotor/kernel/elements.cpp
+  rotor/kernel/elements.h
+  rotor/kernel/gears_kernel.h
+  rotor/kernel/linalg.cpp
+  rotor/kernel/linalg.h
+  rotor/kernel/numeric.h
+  rotor/kernel/recorder.cpp
+  rotor/kernel/run.h
+  rotor/kernel/step.cpp)
+add_library(gears_kernel SHARED ${GEARS_KERNEL_SOURCES})   # (CMake compiles the .cpp files)
 
 # The library carries a hash of its sources, so that rotor/native.py refuses a stale build
 # (sha1 of the concatenated sha1 hex digests of the sources, in this order). A source

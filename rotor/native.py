@@ -60,7 +60,10 @@ from .integrators.base import ENERGY_GAIN_LIMIT, IntegrationError, RunStats, ini
 
 LIBRARY = "libgears_kernel.so"
 ROOT = Path(__file__).resolve().parents[1]
-SOURCES = ("rotor/kernel/gears_kernel.cpp", "rotor/kernel/gears_kernel.h")   # as CMakeLists
+# every file of rotor/kernel, in CMakeLists.txt's order (GEARS_KERNEL_SOURCES)
+SOURCES = tuple(f"rotor/kernel/{f}" for f in (
+    "abi.cpp", "elements.cpp", "elements.h", "gears_kernel.h", "linalg.cpp", "linalg.h",
+    "numeric.h", "recorder.cpp", "run.h", "step.cpp"))
 NI, ND = 24, 16            # record sizes, as GK_NI, GK_ND in gears_kernel.h
 ABI_VERSION = 6
 
