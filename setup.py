@@ -2,8 +2,8 @@
 
 Everything else about the package is in pyproject.toml. The kernel goes to build/ of the
 source tree (where rotor.native looks first, which is what an editable install uses) and,
-for a regular install, is copied next to rotor/native.py. A missing compiler or CMake is
-not an error: the Python engine still runs, and `gears run` says which engine it used.
+for a regular install, is copied into rotor/, beside the rotor.native package. A missing
+compiler or CMake is not an error: the Python engine still runs, and `gears run` says which engine it used.
 """
 import shutil
 import subprocess

@@ -1,0 +1,51 @@
+"""The native engine: a built RotorModel serialised into plain arrays and run by the
+compiled kernel (rotor/kernel, built by CMake into ``build/libgears_kernel.so``), which
+runs the whole Newmark time loop with no Python call per step.
+
+The kernel is a transcription of the Python reference (rotor/integrators/base.py
+``integrate`` and newmark.py ``NewmarkStepper``, the force laws of rotor/elements.py,
+rotor/gear.py and the housing's motor reaction, the Recorder of coupling/results.py); the
+Python engine stays the reference and the two agree to round-off.
+
+What the kernel runs (anything else raises :class:`NativeUnsupported`, whose message names
+the element or scheme, so that the caller falls back to Python and says why):
+
+- scheme ``newmark`` (average acceleration, the rtol / max_iterations / max_halvings of
+  the scene), with the condensed housing (its modal coordinates are just more linear DOFs
+  of M, C, K); not ``newmark-events``, ``generalized-alpha``, ``bathe``, nor the
+  partitioned couplings ``fixed-point`` and ``aitken``;
+- nonlinear elements: gear impact (pitch errors none / paper / sinusoid / table, the
+  no-pull clamp), bilinear axial bearings, quadratic losses, the motor (linear or table
+  law, pulsation, switch-on time), the motor's reaction on the housing, disk unbalance,
+  gyroscopic terms; linear bearings, disks, linear losses and the housing are in M, C, K;
+- recording: exactly the Recorder's signals (same names, same order) every
+  ``sample_interval`` [s] and the whole q every ``state_interval`` [s], into preallocated
+  arrays.
+
+Linear algebra: M and C, K are CSR. The solver ``woodbury`` factors, once per dt, a base
+matrix (the rotor's band and the housing's diagonal, an envelope LU) and adds every
+bearing-to-housing coupling and every active contact or knee as a rank-one term
+(Sherman-Morrison-Woodbury), so that a discrete state costs a capacitance matrix of a few
+rows; ``dense`` factors the whole K_eff per state with LAPACK, as the Python stepper does.
+``auto`` takes ``woodbury`` when the split is clean and cheaper. Each Woodbury
+factorization is checked against K_eff and falls back to dense when not accurate.
+
+``exact=True`` (the engine 'native-exact') evaluates with numpy's own arithmetic: BLAS
+ddot and dgemv on the dense rows and matrices wherever numpy calls them, and the dense LU.
+The run is then the Python engine's bit for bit on the same machine and BLAS (states,
+iteration counts, energy audit), at O(n^2) per iteration. The fast mode agrees to
+round-off; where the reference's convergence test is decided by round-off (a residual
+entry at its round-off floor decides the correction test), it may take one iteration more
+or less at that step, as the Python engine itself does with its matrices in another
+memory order (tests/test_native.py).
+"""
+from __future__ import annotations
+
+from .library import (ABI_VERSION, LIBRARY, ROOT, SOURCES, NativeUnavailable, NativeUnsupported,
+                      available, library_path, load, source_hash)
+from .plan import Plan, prepare
+from .run import Recording
+
+__all__ = ["NativeUnsupported", "NativeUnavailable", "Plan", "Recording", "available",
+           "library_path", "load", "prepare"]
+

@@ -1,0 +1,166 @@
+"""The kernel library: where it is, its C structs (GkSpec, GkStatus) and the checks
+that it was built from rotor/kernel's sources for this ABI (see rotor/native/__init__.py)."""
+from __future__ import annotations
+
+import ctypes
+import os
+from pathlib import Path
+
+LIBRARY = "libgears_kernel.so"
+ROOT = Path(__file__).resolve().parents[2]
+# every file of rotor/kernel, in CMakeLists.txt's order (GEARS_KERNEL_SOURCES)
+SOURCES = tuple(f"rotor/kernel/{f}" for f in (
+    "abi.cpp", "elements.cpp", "elements.h", "gears_kernel.h", "linalg.cpp", "linalg.h",
+    "numeric.h", "recorder.cpp", "run.h", "step.cpp"))
+NI, ND = 24, 16            # record sizes, as GK_NI, GK_ND in gears_kernel.h
+ABI_VERSION = 6
+
+# element and signal kinds (gears_kernel.h)
+UNBALANCE, BILINEAR, QUADLOSS, MOTOR, MOTOR_REACTION, GYRO, GEAR = 1, 2, 3, 4, 5, 6, 7
+SIG_TIME, SIG_MEAN_V, SIG_ELEMENT, SIG_BEARING, SIG_ROW, SIG_ITER = 1, 2, 3, 4, 5, 6
+PITCH_KINDS = {"none": 0, "paper": 1, "sinusoid": 2, "table": 3}
+QUANTITIES = {"displacement": 0, "velocity": 1, "acceleration": 2}
+
+
+class NativeUnsupported(Exception):
+    """The native kernel cannot run this model, scheme or run (the message says why)."""
+
+
+class NativeUnavailable(NativeUnsupported):
+    """The native kernel is not built (or is out of date)."""
+
+
+# ------------------------------------------------------------------------- the library
+class GkSpec(ctypes.Structure):
+    _fields_ = [("abi_version", ctypes.c_int32), ("n", ctypes.c_int32),
+                ("m_ptr", ctypes.c_void_p), ("m_col", ctypes.c_void_p),
+                ("m_val", ctypes.c_void_p),
+                ("ck_ptr", ctypes.c_void_p), ("ck_col", ctypes.c_void_p),
+                ("c_val", ctypes.c_void_p), ("k_val", ctypes.c_void_p),
+                ("rs_ptr", ctypes.c_void_p), ("rs_col", ctypes.c_void_p),
+                ("rsc_val", ctypes.c_void_p), ("rsk_val", ctypes.c_void_p),
+                ("n_groups", ctypes.c_int32), ("group", ctypes.c_void_p),
+                ("n_rows", ctypes.c_int32), ("row_ptr", ctypes.c_void_p),
+                ("row_idx", ctypes.c_void_p), ("row_val", ctypes.c_void_p),
+                ("ipool", ctypes.c_void_p), ("dpool", ctypes.c_void_p),
+                ("n_nl", ctypes.c_int32), ("nl_i", ctypes.c_void_p), ("nl_d", ctypes.c_void_p),
+                ("n_sig_ops", ctypes.c_int32), ("sig_i", ctypes.c_void_p),
+                ("sig_d", ctypes.c_void_p), ("n_signals", ctypes.c_int32),
+                ("beta", ctypes.c_double), ("gamma", ctypes.c_double), ("rtol", ctypes.c_double),
+                ("max_iterations", ctypes.c_int32), ("max_halvings", ctypes.c_int32),
+                ("energy_gain_limit", ctypes.c_double),
+                ("t0", ctypes.c_double), ("dt", ctypes.c_double), ("t_end", ctypes.c_double),
+                ("last_h", ctypes.c_double), ("n_steps", ctypes.c_int64),
+                ("q0", ctypes.c_void_p), ("v0", ctypes.c_void_p), ("a0", ctypes.c_void_p),
+                ("fn0", ctypes.c_void_p),
+                ("sample_interval", ctypes.c_double), ("state_interval", ctypes.c_double),
+                ("sig_cap", ctypes.c_int64), ("state_cap", ctypes.c_int64),
+                ("sig_out", ctypes.c_void_p), ("state_t_out", ctypes.c_void_p),
+                ("state_q_out", ctypes.c_void_p),
+                ("solver", ctypes.c_int32),
+                ("b_perm", ctypes.c_void_p),
+                ("b_ptr", ctypes.c_void_p), ("b_col", ctypes.c_void_p),
+                ("bk_val", ctypes.c_void_p), ("bc_val", ctypes.c_void_p),
+                ("bm_val", ctypes.c_void_p),
+                ("n_perm", ctypes.c_int32), ("perm_i", ctypes.c_void_p),
+                ("perm_d", ctypes.c_void_p),
+                ("cache_limit", ctypes.c_int32),
+                ("exact", ctypes.c_int32),
+                ("dense_m", ctypes.c_void_p), ("dense_c", ctypes.c_void_p),
+                ("dense_k", ctypes.c_void_p), ("dense_am", ctypes.c_void_p),
+                ("dense_ac", ctypes.c_void_p), ("dense_ak", ctypes.c_void_p),
+                ("dense_rows", ctypes.c_void_p)]
+
+
+class GkStatus(ctypes.Structure):
+    _fields_ = [("state", ctypes.c_int32), ("max_iterations", ctypes.c_int32),
+                ("steps", ctypes.c_int64), ("n_samples", ctypes.c_int64),
+                ("n_states", ctypes.c_int64), ("t", ctypes.c_double),
+                ("iterations", ctypes.c_int64), ("halvings", ctypes.c_int64),
+                ("factorizations", ctypes.c_int64),
+                ("energy_residual_J", ctypes.c_double),
+                ("energy_residual_max_J", ctypes.c_double),
+                ("energy_scale_J", ctypes.c_double),
+                ("fail_kind", ctypes.c_int32), ("why_kind", ctypes.c_int32),
+                ("fail_depth", ctypes.c_int32), ("dense_fallbacks", ctypes.c_int32),
+                ("fail_t", ctypes.c_double), ("fail_dt", ctypes.c_double),
+                ("why_t1", ctypes.c_double), ("why_dt", ctypes.c_double),
+                ("fail_E", ctypes.c_double), ("fail_gain", ctypes.c_double),
+                ("wall_s", ctypes.c_double)]
+
+
+_LIB = None
+
+
+def library_path() -> Path:
+    """Where the kernel is looked for: $GEARS_KERNEL_LIB, else build/ of this clone, else
+    in rotor/, next to this package (where a regular `pip install` puts it, see setup.py)."""
+    env = os.environ.get("GEARS_KERNEL_LIB")
+    if env:
+        return Path(env)
+    here = ROOT / "build" / LIBRARY
+    installed = Path(__file__).resolve().parents[1] / LIBRARY
+    return here if here.exists() or not installed.exists() else installed
+
+
+def load():
+    """The kernel library (ctypes), or :class:`NativeUnavailable` saying why not."""
+    global _LIB
+    path = library_path()
+    if _LIB is not None and _LIB[0] == path:
+        return _LIB[1]
+    if not path.is_file():
+        raise NativeUnavailable(f"the native kernel is not built ({path} is missing; "
+                                "./gears builds it with CMake, or run "
+                                "`cmake -S . -B build && cmake --build build`)")
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:
+        raise NativeUnavailable(f"the native kernel {path} does not load ({exc})") from None
+    for name, res, args in (("gk_abi_version", ctypes.c_int32, []),
+                            ("gk_spec_size", ctypes.c_int32, []),
+                            ("gk_status_size", ctypes.c_int32, []),
+                            ("gk_source_hash", ctypes.c_char_p, []),
+                            ("gk_create", ctypes.c_void_p,
+                             [ctypes.POINTER(GkSpec), ctypes.c_char_p, ctypes.c_int32]),
+                            ("gk_run", ctypes.c_int32,
+                             [ctypes.c_void_p, ctypes.c_double, ctypes.POINTER(GkStatus)]),
+                            ("gk_destroy", None, [ctypes.c_void_p])):
+        try:
+            fn = getattr(lib, name)
+        except AttributeError:
+            raise NativeUnavailable(f"the native kernel {path} is out of date (no {name}); "
+                                    "rebuild it (./gears or cmake --build build)") from None
+        fn.restype, fn.argtypes = res, args
+    if (lib.gk_abi_version() != ABI_VERSION or lib.gk_spec_size() != ctypes.sizeof(GkSpec)
+            or lib.gk_status_size() != ctypes.sizeof(GkStatus)):
+        raise NativeUnavailable(f"the native kernel {path} does not match rotor/native.py "
+                                "(another ABI); rebuild it (./gears or cmake --build build)")
+    built, here = lib.gk_source_hash().decode(), source_hash()
+    if built and here and built != here:
+        raise NativeUnavailable(f"the native kernel {path} was built from other sources than "
+                                "rotor/kernel's (out of date); rebuild it (./gears or cmake "
+                                "--build build)")
+    _LIB = (path, lib)
+    return lib
+
+
+def source_hash() -> str:
+    """The hash CMakeLists.txt embeds for the kernel's sources here ("" if absent)."""
+    import hashlib
+
+    try:
+        parts = [hashlib.sha1((ROOT / s).read_bytes()).hexdigest() for s in SOURCES]
+    except OSError:
+        return ""
+    return hashlib.sha1("".join(parts).encode()).hexdigest()
+
+
+def available() -> tuple[bool, str]:
+    """(True, "") when the kernel loads, else (False, the reason)."""
+    try:
+        load()
+        return True, ""
+    except NativeUnavailable as exc:
+        return False, str(exc)
+

@@ -1,0 +1,247 @@
+"""The plan: a built RotorModel serialised into the arrays the kernel reads (see
+rotor/native/__init__.py)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from ..elements import Bearing, _BearingSignals, _BilinearAxial
+from ..gear import GearImpact
+from .library import (NI, ND, QUANTITIES, SIG_BEARING, SIG_ELEMENT, SIG_ITER, SIG_MEAN_V, SIG_ROW,
+                      SIG_TIME, NativeUnsupported, load)
+from .records import (_bearing_names, _bearing_params, _Builder, _csr, _element_record,
+                      _element_signal_names, _is, _record)
+from .run import _run
+
+
+def _csr_union(mats, keep=None):
+    """CSR of several same-shape matrices on the union of their patterns (or ``keep``)."""
+    mask = keep if keep is not None else np.any([np.asarray(A) != 0.0 for A in mats], axis=0)
+    ptr, col = [0], []
+    vals = [[] for _ in mats]
+    for i in range(mask.shape[0]):
+        j = np.flatnonzero(mask[i])
+        col.extend(j.tolist())
+        for v, A in zip(vals, mats):
+            v.append(np.asarray(A)[i, j])
+        ptr.append(len(col))
+    return (np.asarray(ptr, np.int32), np.asarray(col, np.int32),
+            *[np.concatenate(v) if v else np.zeros(0) for v in vals])
+
+
+def _groups(names) -> np.ndarray:
+    """The DOF groups of NewmarkStepper: translations, bending, torsion, the rest."""
+    kind = np.array([n.rsplit(".", 1)[-1] for n in names])
+    translations = np.isin(kind, ("u", "v", "w"))
+    bending = np.isin(kind, ("theta_y", "theta_z"))
+    torsion = kind == "theta_x"
+    groups = [g for g in (translations, bending, torsion,
+                          ~(translations | bending | torsion)) if g.any()]
+    out = np.full(len(names), -1, np.int32)
+    for i, g in enumerate(groups):
+        out[g] = i
+    return out
+
+
+def _split_base(model, dt: float, beta: float, gamma: float, force: bool = False):
+    """The Woodbury split of K_eff = K + cC C + cM M: a base (every linear term but the
+    bearings that sit in a housing seat) and the housed bearings' rank-one terms
+    (u, w, k, c). Returns (base pattern mask, K_b, C_b, M, terms) or None when the base
+    would not be cheaper than the dense matrix (unless ``force``). K_b and C_b are exact
+    (what is left of the housed bearings' entries is cancellation residue, set to zero):
+    the residual uses them; the factorization uses them on the pattern ``keep``."""
+    lay = model.layout
+    K_b = np.array(model.K, float)
+    C_b = np.array(model.C, float)
+    M = np.asarray(model.M, float)
+    sizeK = np.abs(model.K).copy()
+    sizeC = np.abs(model.C).copy()
+    terms = []
+    if not lay.torsion_only:
+        for br in model.elements:
+            if not isinstance(br, Bearing) or br.seat not in lay.seat_rows:
+                continue
+            wa, w2, w3 = br.rows(lay)
+            for w, k, c in ((wa, br.k1, br.c_a), (w2, br.k_r, br.c_r), (w3, br.k_r, br.c_r)):
+                if k == 0.0 and c == 0.0:
+                    continue
+                outer = np.outer(w, w)
+                K_b -= k * outer
+                C_b -= c * outer
+                sizeK += abs(k) * np.abs(outer)
+                sizeC += abs(c) * np.abs(outer)
+                terms.append((w, w, float(k), float(c)))
+    # What is left of a housed bearing's entries is cancellation residue.
+    K_b[np.abs(K_b) <= 1e-13 * sizeK] = 0.0
+    C_b[np.abs(C_b) <= 1e-13 * sizeC] = 0.0
+    cC, cM = gamma / (beta * dt), 1.0 / (beta * dt * dt)
+    A = np.abs(K_b) + cC * np.abs(C_b) + cM * np.abs(M)
+    d = np.sqrt(np.diag(A))
+    # Entries below 1e-14 of the diagonal scale change the factors at round-off level only
+    # (such as the 1e-17 torsion parts of a disk's diametral rows on a skew shaft).
+    keep = A > 1e-14 * np.outer(d, d)
+    np.fill_diagonal(keep, True)
+    n = model.n
+    i, j = np.nonzero(keep)
+    start = np.arange(n)
+    np.minimum.at(start, np.maximum(i, j), np.minimum(i, j))
+    envelope = int(np.sum(np.arange(n) - start))
+    n_slots = len(terms) + sum(2 if type(e) is GearImpact else 1 for e in model.nonlinear
+                               if type(e) in (GearImpact, _BilinearAxial))
+    cost = 4 * envelope + 4 * n + 2 * n * n_slots
+    if cost > 0.8 * n * n and not force:
+        return None
+    return keep, K_b, C_b, M, terms
+
+
+@dataclass
+class Plan:
+    """A model serialised for the kernel; ``run`` integrates it."""
+
+    model: object
+    arrays: dict
+    names: list
+    n_nl: int
+    n_sig_ops: int
+    solver: str
+    n_perm: int
+    beta: float
+    gamma: float
+    rtol: float
+    max_iterations: int
+
+    def run(self, t_end: float, dt: float, max_halvings: int = 8, sample_interval: float = 0.0,
+            state_interval: float = 0.0, q0=None, v0=None, t0: float = 0.0,
+            progress: Optional[Callable] = None, progress_every_s: float = 2.0):
+        return _run(self, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0,
+                    t0, progress, progress_every_s)
+
+
+def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, probes=(),
+            rtol: float = 1e-8, max_iterations: int = 30, beta: float = 0.25,
+            gamma: float = 0.5, dt: Optional[float] = None, solver: str = "auto",
+            exact: bool = False) -> Plan:
+    """Serialise ``model`` for the kernel, or raise :class:`NativeUnsupported` naming what
+    the kernel does not implement. ``probes`` are the Recorder's (name, row, quantity);
+    ``dt`` [s] (the nominal step) only helps choose the solver.
+
+    ``exact``: evaluate with numpy's own arithmetic (BLAS ddot and dgemv on dense rows and
+    matrices, the dense LU per state), so that the run is bit for bit the Python engine's
+    on this machine and BLAS; slower (O(n^2) per iteration), for verification."""
+    if scheme != "newmark":
+        raise NativeUnsupported(f"scheme {scheme!r} is Python-only (the native kernel runs "
+                                "'newmark')")
+    if coupling not in (None, "condensed"):
+        raise NativeUnsupported(f"housing.coupling = {coupling!r} is Python-only (the native "
+                                "kernel runs the condensed coupling)")
+    if solver not in ("auto", "dense", "woodbury"):
+        raise ValueError(f"solver {solver!r}: expected 'auto', 'dense' or 'woodbury'")
+    load()
+    n = model.n
+    M, C, K = (np.asarray(getattr(model, x), float) for x in ("M", "C", "K"))
+    for name, A in (("M", M), ("C", C), ("K", K)):
+        if A.shape != (n, n) or not np.all(np.isfinite(A)):
+            raise NativeUnsupported(f"the model's {name} is not a finite {n} x {n} matrix")
+    b = _Builder(n)
+    nl_i, nl_d = [], []
+    index = {}
+    for k, e in enumerate(model.nonlinear):
+        i, d = _element_record(e, b, f"nonlinear element {k}", exact)
+        nl_i.append(i)
+        nl_d.append(d)
+        index[id(e)] = k
+    # The Recorder's signals, in its order.
+    names = ["time_s"]
+    sig = [_record([SIG_TIME])]
+    for shaft in model.layout.shafts:
+        idx = model.layout.shaft_torsion_indices(shaft)
+        names.append(f"speed_{shaft}_rad_per_s")
+        sig.append(_record([SIG_MEAN_V, b.ints(idx), len(idx)]))
+    for e in model.reporters:
+        if id(e) in index and _element_signal_names(e):
+            names += _element_signal_names(e)
+            sig.append(_record([SIG_ELEMENT, index[id(e)]]))
+        elif type(e) is _BearingSignals:
+            br = e.bearing
+            names += _bearing_names(e.name)
+            sig.append(_record([SIG_BEARING, b.row(e.wa), b.row(e.w2), b.row(e.w3),
+                                int(br.a is not None)], [0.0, 0.0, *_bearing_params(br)]))
+        elif _is(e, "coupling.modal_housing", "HousingSensors"):
+            phi = np.asarray(e.phi, float)
+            for s, sensor in enumerate(e.sensors):
+                for d, axis in enumerate("xyz"):
+                    w = np.zeros(n)
+                    w[np.asarray(e.idx)] = phi[s, d]
+                    names.append(f"housing_{sensor}_accel_{axis}_m_per_s2")
+                    sig.append(_record([SIG_ROW, b.row(w), QUANTITIES["acceleration"]]))
+        else:
+            raise NativeUnsupported(f"reporter {getattr(e, 'name', '')!r} of type "
+                                    f"{type(e).__name__} is not in the native kernel")
+    for name, w, quantity in probes:
+        if quantity not in QUANTITIES:
+            raise NativeUnsupported(f"probe {name}: quantity {quantity!r}")
+        names.append(name)
+        sig.append(_record([SIG_ROW, b.row(w), QUANTITIES[quantity]]))
+    names.append("iterations")
+    sig.append(_record([SIG_ITER]))
+    if len(set(names)) != len(names):
+        dup = sorted({x for x in names if names.count(x) > 1})
+        raise NativeUnsupported(f"signals recorded twice: {', '.join(dup)}")
+    # The Python Recorder's names must be these (one evaluation at rest checks it).
+    zero = np.zeros(n)
+    py_names = (["time_s"] + [f"speed_{s}_rad_per_s" for s in model.layout.shafts]
+                + list(model.signals(0.0, zero, zero, zero)) + [p[0] for p in probes]
+                + ["iterations"])
+    if py_names != names:
+        raise NativeUnsupported("the model's signals are not the ones the native kernel "
+                                f"records ({sorted(set(py_names) ^ set(names))})")
+    m_ptr, m_col, m_val = _csr(M)
+    ck_ptr, ck_col, c_val, k_val = _csr_union([C, K])
+    arrays = dict(m_ptr=m_ptr, m_col=m_col, m_val=m_val, ck_ptr=ck_ptr, ck_col=ck_col,
+                  c_val=c_val, k_val=k_val, rs_ptr=ck_ptr, rs_col=ck_col, rsc_val=c_val,
+                  rsk_val=k_val, group=_groups(model.dof_names))
+    chosen, n_perm = "dense", 0
+    split = None
+    if exact and solver == "woodbury":
+        raise ValueError("the exact mode uses the dense solver")
+    if solver in ("auto", "woodbury") and not exact:
+        split = _split_base(model, dt or 1e-5, beta, gamma, force=solver == "woodbury")
+    if split is not None:
+        keep, K_b, C_b, M_b, terms = split
+        # The base factors in reverse Cuthill-McKee order: the beam's axial and two bending
+        # chains and the torsion chains come apart, each a narrow band.
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+        perm = np.asarray(reverse_cuthill_mckee(csr_matrix(keep), symmetric_mode=True),
+                          np.int32)
+        ix = np.ix_(perm, perm)
+        b_ptr, b_col, bk, bc, bm = _csr_union([K_b[ix], C_b[ix], M_b[ix]], keep[ix])
+        arrays["b_perm"] = perm
+        rs_ptr, rs_col, rsc, rsk = _csr_union([C_b, K_b])
+        arrays.update(rs_ptr=rs_ptr, rs_col=rs_col, rsc_val=rsc, rsk_val=rsk)
+        perm_i = np.array([[b.row(u), b.row(w)] for u, w, _, _ in terms], np.int32).reshape(-1, 2)
+        perm_d = np.array([[k, c] for _, _, k, c in terms], float).reshape(-1, 2)
+        arrays.update(b_ptr=b_ptr, b_col=b_col, bk_val=bk, bc_val=bc, bm_val=bm,
+                      perm_i=perm_i, perm_d=perm_d)
+        chosen, n_perm = "woodbury", len(terms)
+    arrays.update(row_ptr=np.asarray(b.row_ptr, np.int32),
+                  row_idx=np.asarray(b.row_idx, np.int32),
+                  row_val=np.asarray(b.row_val, float),
+                  ipool=np.concatenate(b.ipool + [np.zeros(1, np.int32)]),
+                  dpool=np.concatenate(b.dpool + [np.zeros(1)]),
+                  nl_i=np.asarray(nl_i or [np.zeros(NI, np.int32)], np.int32),
+                  nl_d=np.asarray(nl_d or [np.zeros(ND)], float),
+                  sig_i=np.asarray([s[0] for s in sig], np.int32),
+                  sig_d=np.asarray([s[1] for s in sig], float))
+    if exact:
+        arrays.update(dense_m=np.ascontiguousarray(M), dense_c=np.ascontiguousarray(C),
+                      dense_k=np.ascontiguousarray(K), dense_am=np.abs(M), dense_ac=np.abs(C),
+                      dense_ak=np.abs(K), dense_rows=b.dense_rows())
+        chosen = "exact"
+    # The kernel reads raw pointers: every array C-contiguous (a reversed view is not).
+    arrays = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
+    return Plan(model, arrays, names, len(nl_i), len(sig), chosen, n_perm, beta, gamma, rtol,
+                max_iterations)
