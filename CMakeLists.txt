@@ -21,6 +21,7 @@ set(GEARS_KERNEL_SOURCES
   rotor/kernel/elements.cpp
   rotor/kernel/elements.h
   rotor/kernel/gears_kernel.h
+  rotor/kernel/gk_records.h
   rotor/kernel/linalg.cpp
   rotor/kernel/linalg.h
   rotor/kernel/numeric.h

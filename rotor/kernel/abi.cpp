@@ -2,6 +2,7 @@
 
 #include "run.h"
 
+#include <cstddef>
 #include <cstdio>
 #include <cstring>
 #include <memory>
@@ -36,6 +37,47 @@ Row Run::row(int32_t r) {
   return x;
 }
 
+// The kind (first field) of the record at byte `at` of the spec's records.
+bool record_kind(const gk_spec &sp, int32_t at, int &kind, std::string &err) {
+  if (at < 0 || at % 8 != 0 || (int64_t)at + (int64_t)sizeof(int32_t) > sp.records_size) {
+    err = "a record offset outside the records: " + std::to_string(at);
+    return false;
+  }
+  int32_t k;
+  std::memcpy(&k, sp.records + at, sizeof(k));
+  kind = k;
+  return true;
+}
+
+// The record at byte `at` (copied: the records are bytes, not typed memory).
+template <class Record>
+bool read_record(const gk_spec &sp, int32_t at, Record &rec, std::string &err) {
+  if ((int64_t)at + (int64_t)sizeof(Record) > sp.records_size) {
+    err = "a record that ends past the records, at " + std::to_string(at);
+    return false;
+  }
+  std::memcpy(&rec, sp.records + at, sizeof(Record));
+  return true;
+}
+
+template <class Record>
+bool motor_law(const gk_spec &sp, const Record &rec, MotorLaw &m, std::string &err) {
+  m.law = rec.law;
+  m.speeds = sp.dpool + rec.table;
+  m.torques = sp.dpool + rec.table + rec.n_table;
+  m.n = rec.n_table;
+  m.pulsating = rec.pulsating != 0;
+  m.T_s = rec.T_s;
+  m.omega_0 = rec.omega_0;
+  m.f_mains = rec.f_mains;
+  m.t_on = rec.t_on;
+  if (m.law == GK_MOTOR_TABLE && m.n < 1) {
+    err = "motor table without entries";
+    return false;
+  }
+  return true;
+}
+
 bool build(Run &R, const gk_spec *spec, std::string &err) {
   R.sp = *spec;
   const gk_spec &sp = R.sp;
@@ -63,77 +105,102 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
   size_t max_union = 1;
   R.nl.resize(sp.n_nl);
   for (int32_t k = 0; k < sp.n_nl; ++k) {
-    const int32_t *I = sp.nl_i + (size_t)k * GK_NI;
-    const double *D = sp.nl_d + (size_t)k * GK_ND;
     Element &e = R.nl[k];
-    e.kind = I[0];
-    std::memcpy(e.d, D, sizeof(e.d));
+    const int32_t at = sp.nl_at[k];
+    if (!record_kind(sp, at, e.kind, err)) return false;
     switch (e.kind) {
-      case GK_UNBALANCE:
-        for (int j = 0; j < 3; ++j) e.r[j] = R.row(I[1 + j]);
+      case GK_UNBALANCE: {
+        gk_unbalance rec;
+        if (!read_record(sp, at, rec, err)) return false;
+        e.r[0] = R.row(rec.w_theta);
+        e.r[1] = R.row(rec.w2);
+        e.r[2] = R.row(rec.w3);
+        e.d[0] = rec.me;
+        e.d[1] = rec.phase;
         e.un[0].build({e.r[1], e.r[2]});
         break;
+      }
       case GK_BILINEAR: {
-        for (int j = 0; j < 3; ++j) e.r[j] = R.row(I[1 + j]);
-        e.has_a = I[4] != 0;
+        gk_bilinear rec;
+        if (!read_record(sp, at, rec, err)) return false;
+        e.r[0] = R.row(rec.wa);
+        e.r[1] = R.row(rec.w2);
+        e.r[2] = R.row(rec.w3);
+        e.has_a = rec.has_knee != 0;
+        const double d[8] = {rec.dk, rec.knee, rec.k1, rec.k2, rec.a, rec.c_a, rec.k_r, rec.c_r};
+        std::memcpy(e.d, d, sizeof(d));
         e.state_bits = 1;
         Slot s;
         s.u = e.r[0];
         s.w = e.r[0];
-        s.k = D[0];
+        s.k = rec.dk;
         s.c = 0.0;
         e.slot[0] = (int32_t)R.slots.size();
         R.slots.push_back(s);
         break;
       }
-      case GK_QUADLOSS:
-        e.r[0] = R.row(I[1]);
+      case GK_QUADLOSS: {
+        gk_quadratic_loss rec;
+        if (!read_record(sp, at, rec, err)) return false;
+        e.r[0] = R.row(rec.w);
+        e.d[0] = rec.c;
         break;
-      case GK_MOTOR:
-      case GK_MOTOR_REACTION:
-        e.r[0] = R.row(I[1]);
-        if (e.kind == GK_MOTOR_REACTION) e.r[1] = R.row(I[6]);
-        e.motor.law = I[2];
-        e.motor.speeds = sp.dpool + I[3];
-        e.motor.torques = sp.dpool + I[3] + I[4];
-        e.motor.n = I[4];
-        e.motor.pulsating = I[5] != 0;
-        e.motor.T_s = D[0];
-        e.motor.omega_0 = D[1];
-        e.motor.f_mains = D[2];
-        e.motor.t_on = D[3];
-        if (e.motor.law == 1 && e.motor.n < 1) {
-          err = "motor table without entries";
-          return false;
-        }
+      }
+      case GK_MOTOR: {
+        gk_motor rec;
+        if (!read_record(sp, at, rec, err)) return false;
+        e.r[0] = R.row(rec.w);
+        if (!motor_law(sp, rec, e.motor, err)) return false;
         break;
-      case GK_GYRO:
-        e.g_ptr = sp.ipool + I[1];
-        e.g_col = sp.ipool + I[2];
-        e.g_val = sp.dpool + I[3];
-        e.speed = sp.ipool + I[4];
-        e.n_speed = I[5];
-        if (sp.exact) e.g_dense = sp.dpool + I[6];
+      }
+      case GK_MOTOR_REACTION: {
+        gk_motor_reaction rec;
+        if (!read_record(sp, at, rec, err)) return false;
+        e.r[0] = R.row(rec.w);
+        e.r[1] = R.row(rec.u);
+        if (!motor_law(sp, rec, e.motor, err)) return false;
+        break;
+      }
+      case GK_GYRO: {
+        gk_gyroscopic rec;
+        if (!read_record(sp, at, rec, err)) return false;
+        e.g_ptr = sp.ipool + rec.g_ptr;
+        e.g_col = sp.ipool + rec.g_col;
+        e.g_val = sp.dpool + rec.g_val;
+        e.speed = sp.ipool + rec.speed;
+        e.n_speed = rec.n_speed;
+        if (sp.exact) e.g_dense = sp.dpool + rec.g_dense;
         if (e.n_speed < 1) { err = "gyroscopic element without speed DOFs"; return false; }
         break;
+      }
       case GK_GEAR: {
-        for (int j = 0; j < 7; ++j) e.r[j] = R.row(I[1 + j]);
-        PitchError *pe[2] = {&e.ep, &e.eg};
-        for (int m = 0; m < 2; ++m) {
-          pe[m]->kind = I[8 + 3 * m];
-          pe[m]->table = sp.dpool + I[9 + 3 * m];
-          pe[m]->n = I[10 + 3 * m];
-          pe[m]->e = D[4 + 2 * m];
-          pe[m]->phase = D[5 + 2 * m];
-        }
+        gk_gear rec;
+        if (!read_record(sp, at, rec, err)) return false;
+        const int32_t rows[7] = {rec.pen_forward, rec.pen_reverse, rec.force_forward,
+                                 rec.force_reverse, rec.w_S, rec.w_theta_p, rec.w_theta_g};
+        for (int j = 0; j < 7; ++j) e.r[j] = R.row(rows[j]);
+        e.ep.kind = rec.pinion_error_kind;
+        e.ep.table = sp.dpool + rec.pinion_error_table;
+        e.ep.n = rec.pinion_error_n;
+        e.ep.e = rec.pinion_error_e;
+        e.ep.phase = rec.pinion_error_phase;
+        e.eg.kind = rec.gear_error_kind;
+        e.eg.table = sp.dpool + rec.gear_error_table;
+        e.eg.n = rec.gear_error_n;
+        e.eg.e = rec.gear_error_e;
+        e.eg.phase = rec.gear_error_phase;
+        e.d[0] = rec.k;
+        e.d[1] = rec.c;
+        e.d[2] = rec.B0;
+        e.d[3] = rec.sigma_g;
         for (int i = 0; i < 2; ++i) {
           e.un[i].build({e.r[i], e.r[5], e.r[6], e.r[2 + i]});
           max_union = std::max(max_union, e.un[i].idx.size());
           Slot s;
           s.u = e.r[2 + i];      // force row
           s.w = e.r[i];          // penetration row
-          s.k = D[0];
-          s.c = D[1];
+          s.k = rec.k;
+          s.c = rec.c;
           e.slot[i] = (int32_t)R.slots.size();
           R.slots.push_back(s);
         }
@@ -151,13 +218,42 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
   int cols = 0;
   for (int32_t k = 0; k < sp.n_sig_ops; ++k) {
     SigOp &op = R.sig[k];
-    std::memcpy(op.i, sp.sig_i + (size_t)k * GK_NI, sizeof(op.i));
-    std::memcpy(op.d, sp.sig_d + (size_t)k * GK_ND, sizeof(op.d));
-    op.kind = op.i[0];
+    const int32_t at = sp.sig_at[k];
+    if (!record_kind(sp, at, op.kind, err)) return false;
     switch (op.kind) {
-      case GK_SIG_TIME: case GK_SIG_ITER: case GK_SIG_MEAN_V: case GK_SIG_ROW: cols += 1; break;
-      case GK_SIG_BEARING: cols += 4; break;
+      case GK_SIG_TIME: case GK_SIG_ITER: cols += 1; break;
+      case GK_SIG_MEAN_V: {
+        gk_sig_mean_v rec;
+        if (!read_record(sp, at, rec, err)) return false;
+        op.i[1] = rec.idx;
+        op.i[2] = rec.n;
+        cols += 1;
+        break;
+      }
+      case GK_SIG_ROW: {
+        gk_sig_row rec;
+        if (!read_record(sp, at, rec, err)) return false;
+        op.r[0] = R.row(rec.row);
+        op.i[2] = rec.quantity;
+        cols += 1;
+        break;
+      }
+      case GK_SIG_BEARING: {
+        gk_sig_bearing rec;
+        if (!read_record(sp, at, rec, err)) return false;
+        op.r[0] = R.row(rec.wa);
+        op.r[1] = R.row(rec.w2);
+        op.r[2] = R.row(rec.w3);
+        op.i[4] = rec.has_knee;
+        const double d[6] = {rec.k1, rec.k2, rec.a, rec.c_a, rec.k_r, rec.c_r};
+        std::memcpy(op.d + 2, d, sizeof(d));
+        cols += 4;
+        break;
+      }
       case GK_SIG_ELEMENT: {
+        gk_sig_element rec;
+        if (!read_record(sp, at, rec, err)) return false;
+        op.i[1] = rec.element;
         if (op.i[1] < 0 || op.i[1] >= sp.n_nl) {
           err = "signal of an unknown element";
           return false;
@@ -168,9 +264,6 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
       }
       default: err = "unknown signal kind"; return false;
     }
-    if (op.kind == GK_SIG_ROW) op.r[0] = R.row(op.i[1]);
-    if (op.kind == GK_SIG_BEARING)
-      for (int j = 0; j < 3; ++j) op.r[j] = R.row(op.i[1 + j]);
   }
   if (cols != sp.n_signals) {
     err = "signal columns: the spec says " + std::to_string(sp.n_signals) + ", the ops give " +
@@ -217,6 +310,30 @@ bool build(Run &R, const gk_spec *spec, std::string &err) {
   return true;
 }
 
+// gk_record_fields()'s table: every record's fields as this library lays them out.
+const std::vector<gk_field_info> &field_table() {
+  static const std::vector<gk_field_info> table = [] {
+    std::vector<gk_field_info> t;
+    const char *family = "element";
+#define GK_DESCRIBE_FIELD_(type, name)                                                    \
+  t.push_back({record, family, code, (int32_t)sizeof(S), #name, #type,                    \
+               (int32_t)offsetof(S, name), (int32_t)sizeof(S::name)});
+#define GK_DESCRIBE_RECORD_(code_, NAME, name_, FIELDS) \
+  {                                                      \
+    using S = gk_##name_;                                \
+    const char *record = #name_;                         \
+    const int32_t code = code_;                          \
+    GK_DESCRIBE_FIELD_(int32_t, kind)                    \
+    FIELDS(GK_DESCRIBE_FIELD_)                           \
+  }
+    GK_ELEMENT_RECORDS(GK_DESCRIBE_RECORD_)
+    family = "signal";
+    GK_SIGNAL_RECORDS(GK_DESCRIBE_RECORD_)
+    return t;
+  }();
+  return table;
+}
+
 }  // namespace gk
 
 extern "C" {
@@ -229,6 +346,19 @@ int32_t gk_abi_version(void) { return GK_ABI_VERSION; }
 const char *gk_source_hash(void) { return GEARS_SOURCE_HASH; }
 int32_t gk_spec_size(void) { return (int32_t)sizeof(gk_spec); }
 int32_t gk_status_size(void) { return (int32_t)sizeof(gk_status); }
+
+int32_t gk_record_fields(const gk_field_info **fields) {
+  const std::vector<gk_field_info> &t = gk::field_table();
+  if (fields) *fields = t.data();
+  return (int32_t)t.size();
+}
+
+int32_t gk_constants(const gk_constant_info **constants) {
+#define GK_DESCRIBE_CONSTANT_(NAME, value) {#NAME, value},
+  static const gk_constant_info table[] = {GK_CONSTANTS(GK_DESCRIBE_CONSTANT_)};
+  if (constants) *constants = table;
+  return (int32_t)(sizeof(table) / sizeof(table[0]));
+}
 
 void *gk_create(const gk_spec *spec, char *err, int32_t errlen) {
   std::string why;

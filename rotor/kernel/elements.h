@@ -62,7 +62,7 @@ struct Element {
   Union un[2];
   PitchError ep, eg;
   MotorLaw motor;
-  double d[GK_ND] = {0};
+  double d[8] = {0};        // parameters, as build() sets them from the record
   int32_t slot[2] = {-1, -1};
   // gyroscopic CSR
   const int32_t *g_ptr = nullptr, *g_col = nullptr;
@@ -77,8 +77,8 @@ struct Element {
 
 struct SigOp {
   int kind = 0;
-  int32_t i[GK_NI] = {0};
-  double d[GK_ND] = {0};
+  int32_t i[5] = {0};
+  double d[8] = {0};        // parameters, as build() sets them from the record
   Row r[3];
 };
 

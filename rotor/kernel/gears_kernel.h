@@ -1,10 +1,10 @@
-/* GEARS native time-stepping kernel: the C ABI that rotor/native.py binds with ctypes.
+/* GEARS native time-stepping kernel: the C ABI that rotor/native binds with ctypes.
  *
- * The Python side serialises a built RotorModel into the plain arrays of a gk_spec
- * (rotor/native.py documents every field's meaning), allocates the output buffers, and
- * calls gk_run repeatedly (each call advances until a wall-time budget is spent, so that
- * Python can report progress); the kernel runs the whole Newmark time loop in between,
- * with no call back into Python.
+ * The Python side serialises a built RotorModel into the plain arrays and records of a
+ * gk_spec (rotor/native/plan.py fills it; gk_records.h describes the records), allocates
+ * the output buffers, and calls gk_run repeatedly (each call advances until a wall-time
+ * budget is spent, so that Python can report progress); the kernel runs the whole Newmark
+ * time loop in between, with no call back into Python.
  *
  * Units: SI throughout, as in the Python engine (time [s], the model's DOFs).
  */
@@ -13,38 +13,13 @@
 
 #include <stdint.h>
 
+#include "gk_records.h"
+
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-#define GK_ABI_VERSION 6
-
-/* Each nonlinear element and each signal operation is a fixed-size record of GK_NI ints
- * and GK_ND doubles; variable-length data (tables, index lists, matrices) live in the
- * int/double pools and are referred to by offset and length. */
-#define GK_NI 24
-#define GK_ND 16
-
-/* nonlinear element kinds (evaluated in the order given, as RotorModel.nonlinear) */
-enum {
-  GK_UNBALANCE = 1,
-  GK_BILINEAR = 2,
-  GK_QUADLOSS = 3,
-  GK_MOTOR = 4,
-  GK_MOTOR_REACTION = 5,
-  GK_GYRO = 6,
-  GK_GEAR = 7
-};
-
-/* signal operations (one or more recorded columns each, in the Recorder's order) */
-enum {
-  GK_SIG_TIME = 1,       /* time_s */
-  GK_SIG_MEAN_V = 2,     /* mean of v over an index list (shaft speeds) */
-  GK_SIG_ELEMENT = 3,    /* the signals of nonlinear element i[1] */
-  GK_SIG_BEARING = 4,    /* a linear bearing's four signals */
-  GK_SIG_ROW = 5,        /* row i[1] @ (q, v or a: i[2] = 0, 1, 2) */
-  GK_SIG_ITER = 6        /* iterations of the step */
-};
+#define GK_ABI_VERSION 7
 
 typedef struct gk_spec {
   int32_t abi_version;
@@ -75,15 +50,16 @@ typedef struct gk_spec {
   const int32_t *ipool;
   const double *dpool;
 
-  /* nonlinear elements */
+  /* the records (gk_records.h): each a struct gk_<record>, starting with its kind, at an
+   * 8-byte aligned byte offset of `records` */
+  const uint8_t *records;
+  int64_t records_size;          /* [bytes] */
+  /* nonlinear elements, in RotorModel.nonlinear's order: the offsets of their records */
   int32_t n_nl;
-  const int32_t *nl_i;           /* n_nl * GK_NI */
-  const double *nl_d;            /* n_nl * GK_ND */
-
-  /* recorded signals */
+  const int32_t *nl_at;
+  /* recorded signals, in the Recorder's order: the offsets of their operations' records */
   int32_t n_sig_ops;
-  const int32_t *sig_i;          /* n_sig_ops * GK_NI */
-  const double *sig_d;           /* n_sig_ops * GK_ND */
+  const int32_t *sig_at;
   int32_t n_signals;             /* columns written per sample */
 
   /* scheme: Newmark */
@@ -155,6 +131,31 @@ int32_t gk_abi_version(void);
 const char *gk_source_hash(void);
 int32_t gk_spec_size(void);
 int32_t gk_status_size(void);
+
+/* One field of one record (gk_records.h), as this library was compiled. */
+typedef struct gk_field_info {
+  const char *record;            /* the record's name: "gear" for struct gk_gear */
+  const char *family;            /* "element" or "signal" */
+  int32_t code;                  /* the record's kind code */
+  int32_t record_size;           /* sizeof(struct gk_<record>) [bytes] */
+  const char *field;             /* the field's name ("kind" first) */
+  const char *type;              /* "int32_t" or "double" */
+  int32_t offset;                /* offsetof [bytes] */
+  int32_t size;                  /* sizeof the field [bytes] */
+} gk_field_info;
+
+/* The records' description: *fields points at one entry per field of every record, the
+ * records in table order and their fields in struct order. Returns the entry count. */
+int32_t gk_record_fields(const gk_field_info **fields);
+
+/* One of the codes the records carry (GK_CONSTANTS of gk_records.h). */
+typedef struct gk_constant_info {
+  const char *name;              /* "PITCH_PAPER" for GK_PITCH_PAPER */
+  int32_t value;
+} gk_constant_info;
+
+/* The codes: *constants points at one entry each. Returns their count. */
+int32_t gk_constants(const gk_constant_info **constants);
 
 /* Build a run from the spec (the spec's arrays must outlive the run). Returns NULL and a
  * message in err on failure. */

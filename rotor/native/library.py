@@ -10,16 +10,10 @@ LIBRARY = "libgears_kernel.so"
 ROOT = Path(__file__).resolve().parents[2]
 # every file of rotor/kernel, in CMakeLists.txt's order (GEARS_KERNEL_SOURCES)
 SOURCES = tuple(f"rotor/kernel/{f}" for f in (
-    "abi.cpp", "elements.cpp", "elements.h", "gears_kernel.h", "linalg.cpp", "linalg.h",
-    "numeric.h", "recorder.cpp", "run.h", "step.cpp"))
-NI, ND = 24, 16            # record sizes, as GK_NI, GK_ND in gears_kernel.h
-ABI_VERSION = 6
-
-# element and signal kinds (gears_kernel.h)
-UNBALANCE, BILINEAR, QUADLOSS, MOTOR, MOTOR_REACTION, GYRO, GEAR = 1, 2, 3, 4, 5, 6, 7
-SIG_TIME, SIG_MEAN_V, SIG_ELEMENT, SIG_BEARING, SIG_ROW, SIG_ITER = 1, 2, 3, 4, 5, 6
-PITCH_KINDS = {"none": 0, "paper": 1, "sinusoid": 2, "table": 3}
-QUANTITIES = {"displacement": 0, "velocity": 1, "acceleration": 2}
+    "abi.cpp", "elements.cpp", "elements.h", "gears_kernel.h", "gk_records.h", "linalg.cpp",
+    "linalg.h", "numeric.h", "recorder.cpp", "run.h", "step.cpp"))
+ABI_VERSION = 7            # GK_ABI_VERSION of gears_kernel.h
+REBUILD = "rebuild it (./gears or cmake --build build)"
 
 
 class NativeUnsupported(Exception):
@@ -32,6 +26,8 @@ class NativeUnavailable(NativeUnsupported):
 
 # ------------------------------------------------------------------------- the library
 class GkSpec(ctypes.Structure):
+    """struct gk_spec of gears_kernel.h (its size is checked at load)."""
+
     _fields_ = [("abi_version", ctypes.c_int32), ("n", ctypes.c_int32),
                 ("m_ptr", ctypes.c_void_p), ("m_col", ctypes.c_void_p),
                 ("m_val", ctypes.c_void_p),
@@ -43,9 +39,10 @@ class GkSpec(ctypes.Structure):
                 ("n_rows", ctypes.c_int32), ("row_ptr", ctypes.c_void_p),
                 ("row_idx", ctypes.c_void_p), ("row_val", ctypes.c_void_p),
                 ("ipool", ctypes.c_void_p), ("dpool", ctypes.c_void_p),
-                ("n_nl", ctypes.c_int32), ("nl_i", ctypes.c_void_p), ("nl_d", ctypes.c_void_p),
-                ("n_sig_ops", ctypes.c_int32), ("sig_i", ctypes.c_void_p),
-                ("sig_d", ctypes.c_void_p), ("n_signals", ctypes.c_int32),
+                ("records", ctypes.c_void_p), ("records_size", ctypes.c_int64),
+                ("n_nl", ctypes.c_int32), ("nl_at", ctypes.c_void_p),
+                ("n_sig_ops", ctypes.c_int32), ("sig_at", ctypes.c_void_p),
+                ("n_signals", ctypes.c_int32),
                 ("beta", ctypes.c_double), ("gamma", ctypes.c_double), ("rtol", ctypes.c_double),
                 ("max_iterations", ctypes.c_int32), ("max_halvings", ctypes.c_int32),
                 ("energy_gain_limit", ctypes.c_double),
@@ -73,6 +70,8 @@ class GkSpec(ctypes.Structure):
 
 
 class GkStatus(ctypes.Structure):
+    """struct gk_status of gears_kernel.h (its size is checked at load)."""
+
     _fields_ = [("state", ctypes.c_int32), ("max_iterations", ctypes.c_int32),
                 ("steps", ctypes.c_int64), ("n_samples", ctypes.c_int64),
                 ("n_states", ctypes.c_int64), ("t", ctypes.c_double),
@@ -89,6 +88,34 @@ class GkStatus(ctypes.Structure):
                 ("wall_s", ctypes.c_double)]
 
 
+class GkFieldInfo(ctypes.Structure):
+    """struct gk_field_info: one field of one record, as the library was compiled."""
+
+    _fields_ = [("record", ctypes.c_char_p), ("family", ctypes.c_char_p),
+                ("code", ctypes.c_int32), ("record_size", ctypes.c_int32),
+                ("field", ctypes.c_char_p), ("type", ctypes.c_char_p),
+                ("offset", ctypes.c_int32), ("size", ctypes.c_int32)]
+
+
+class GkConstantInfo(ctypes.Structure):
+    """struct gk_constant_info: one of the codes the records carry."""
+
+    _fields_ = [("name", ctypes.c_char_p), ("value", ctypes.c_int32)]
+
+
+_FUNCTIONS = (("gk_abi_version", ctypes.c_int32, []),
+              ("gk_spec_size", ctypes.c_int32, []),
+              ("gk_status_size", ctypes.c_int32, []),
+              ("gk_source_hash", ctypes.c_char_p, []),
+              ("gk_record_fields", ctypes.c_int32, [ctypes.POINTER(ctypes.POINTER(GkFieldInfo))]),
+              ("gk_constants", ctypes.c_int32,
+               [ctypes.POINTER(ctypes.POINTER(GkConstantInfo))]),
+              ("gk_create", ctypes.c_void_p,
+               [ctypes.POINTER(GkSpec), ctypes.c_char_p, ctypes.c_int32]),
+              ("gk_run", ctypes.c_int32,
+               [ctypes.c_void_p, ctypes.c_double, ctypes.POINTER(GkStatus)]),
+              ("gk_destroy", None, [ctypes.c_void_p]))
+
 _LIB = None
 
 
@@ -104,7 +131,10 @@ def library_path() -> Path:
 
 
 def load():
-    """The kernel library (ctypes), or :class:`NativeUnavailable` saying why not."""
+    """The kernel library (ctypes), or :class:`NativeUnavailable` saying why not: missing,
+    not loadable, or not the one rotor/native speaks to (another ABI version or struct
+    size, other sources than rotor/kernel's, records other than rotor/native/records.py's
+    mirror)."""
     global _LIB
     path = library_path()
     if _LIB is not None and _LIB[0] == path:
@@ -117,32 +147,60 @@ def load():
         lib = ctypes.CDLL(str(path))
     except OSError as exc:
         raise NativeUnavailable(f"the native kernel {path} does not load ({exc})") from None
-    for name, res, args in (("gk_abi_version", ctypes.c_int32, []),
-                            ("gk_spec_size", ctypes.c_int32, []),
-                            ("gk_status_size", ctypes.c_int32, []),
-                            ("gk_source_hash", ctypes.c_char_p, []),
-                            ("gk_create", ctypes.c_void_p,
-                             [ctypes.POINTER(GkSpec), ctypes.c_char_p, ctypes.c_int32]),
-                            ("gk_run", ctypes.c_int32,
-                             [ctypes.c_void_p, ctypes.c_double, ctypes.POINTER(GkStatus)]),
-                            ("gk_destroy", None, [ctypes.c_void_p])):
+    _bind(lib, path)
+    _check(lib, path)
+    _LIB = (path, lib)
+    return lib
+
+
+def _bind(lib, path) -> None:
+    for name, res, args in _FUNCTIONS:
         try:
             fn = getattr(lib, name)
         except AttributeError:
             raise NativeUnavailable(f"the native kernel {path} is out of date (no {name}); "
-                                    "rebuild it (./gears or cmake --build build)") from None
+                                    f"{REBUILD}") from None
         fn.restype, fn.argtypes = res, args
+
+
+def _check(lib, path) -> None:
     if (lib.gk_abi_version() != ABI_VERSION or lib.gk_spec_size() != ctypes.sizeof(GkSpec)
             or lib.gk_status_size() != ctypes.sizeof(GkStatus)):
-        raise NativeUnavailable(f"the native kernel {path} does not match rotor/native.py "
-                                "(another ABI); rebuild it (./gears or cmake --build build)")
+        raise NativeUnavailable(f"the native kernel {path} does not match rotor/native "
+                                f"(another ABI); {REBUILD}")
     built, here = lib.gk_source_hash().decode(), source_hash()
     if built and here and built != here:
         raise NativeUnavailable(f"the native kernel {path} was built from other sources than "
-                                "rotor/kernel's (out of date); rebuild it (./gears or cmake "
-                                "--build build)")
-    _LIB = (path, lib)
-    return lib
+                                f"rotor/kernel's (out of date); {REBUILD}")
+    from .records import mirror_mismatches
+
+    differences = mirror_mismatches(kernel_records(lib), kernel_constants(lib))
+    if differences:
+        raise NativeUnavailable(
+            f"the native kernel {path} lays out its records otherwise than "
+            f"rotor/native/records.py ({'; '.join(differences[:3])}); {REBUILD}, and keep "
+            "the mirror in rotor/native/records.py in line with rotor/kernel/gk_records.h")
+
+
+def kernel_records(lib) -> dict:
+    """The library's records: name -> (family, code, size [bytes], fields), the fields a
+    list of (name, C type, offset [bytes], size [bytes]) in struct order."""
+    table = ctypes.POINTER(GkFieldInfo)()
+    out: dict = {}
+    for i in range(lib.gk_record_fields(ctypes.byref(table))):
+        f = table[i]
+        name = f.record.decode()
+        if name not in out:
+            out[name] = (f.family.decode(), int(f.code), int(f.record_size), [])
+        out[name][3].append((f.field.decode(), f.type.decode(), int(f.offset), int(f.size)))
+    return out
+
+
+def kernel_constants(lib) -> dict:
+    """The library's codes: name -> value (GK_CONSTANTS of gk_records.h)."""
+    table = ctypes.POINTER(GkConstantInfo)()
+    n = lib.gk_constants(ctypes.byref(table))
+    return {table[i].name.decode(): int(table[i].value) for i in range(n)}
 
 
 def source_hash() -> str:

@@ -9,10 +9,9 @@ import numpy as np
 
 from ..elements import Bearing, _BearingSignals, _BilinearAxial
 from ..gear import GearImpact
-from .library import (NI, ND, QUANTITIES, SIG_BEARING, SIG_ELEMENT, SIG_ITER, SIG_MEAN_V, SIG_ROW,
-                      SIG_TIME, NativeUnsupported, load)
-from .records import (_bearing_names, _bearing_params, _Builder, _csr, _element_record,
-                      _element_signal_names, _is, _record)
+from .library import NativeUnsupported, load
+from .records import (QUANTITIES, _bearing_law, _bearing_names, _Builder, _csr, _element_record,
+                      _element_signal_names, _is)
 from .run import _run
 
 
@@ -145,29 +144,25 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
         if A.shape != (n, n) or not np.all(np.isfinite(A)):
             raise NativeUnsupported(f"the model's {name} is not a finite {n} x {n} matrix")
     b = _Builder(n)
-    nl_i, nl_d = [], []
     index = {}
     for k, e in enumerate(model.nonlinear):
-        i, d = _element_record(e, b, f"nonlinear element {k}", exact)
-        nl_i.append(i)
-        nl_d.append(d)
+        _element_record(e, b, f"nonlinear element {k}", exact)
         index[id(e)] = k
     # The Recorder's signals, in its order.
     names = ["time_s"]
-    sig = [_record([SIG_TIME])]
+    b.signal("time")
     for shaft in model.layout.shafts:
         idx = model.layout.shaft_torsion_indices(shaft)
         names.append(f"speed_{shaft}_rad_per_s")
-        sig.append(_record([SIG_MEAN_V, b.ints(idx), len(idx)]))
+        b.signal("mean_v", idx=b.ints(idx), n=len(idx))
     for e in model.reporters:
         if id(e) in index and _element_signal_names(e):
             names += _element_signal_names(e)
-            sig.append(_record([SIG_ELEMENT, index[id(e)]]))
+            b.signal("element", element=index[id(e)])
         elif type(e) is _BearingSignals:
-            br = e.bearing
             names += _bearing_names(e.name)
-            sig.append(_record([SIG_BEARING, b.row(e.wa), b.row(e.w2), b.row(e.w3),
-                                int(br.a is not None)], [0.0, 0.0, *_bearing_params(br)]))
+            b.signal("bearing", wa=b.row(e.wa), w2=b.row(e.w2), w3=b.row(e.w3),
+                     **_bearing_law(e.bearing))
         elif _is(e, "coupling.modal_housing", "HousingSensors"):
             phi = np.asarray(e.phi, float)
             for s, sensor in enumerate(e.sensors):
@@ -175,7 +170,7 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
                     w = np.zeros(n)
                     w[np.asarray(e.idx)] = phi[s, d]
                     names.append(f"housing_{sensor}_accel_{axis}_m_per_s2")
-                    sig.append(_record([SIG_ROW, b.row(w), QUANTITIES["acceleration"]]))
+                    b.signal("row", row=b.row(w), quantity=QUANTITIES["acceleration"])
         else:
             raise NativeUnsupported(f"reporter {getattr(e, 'name', '')!r} of type "
                                     f"{type(e).__name__} is not in the native kernel")
@@ -183,9 +178,9 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
         if quantity not in QUANTITIES:
             raise NativeUnsupported(f"probe {name}: quantity {quantity!r}")
         names.append(name)
-        sig.append(_record([SIG_ROW, b.row(w), QUANTITIES[quantity]]))
+        b.signal("row", row=b.row(w), quantity=QUANTITIES[quantity])
     names.append("iterations")
-    sig.append(_record([SIG_ITER]))
+    b.signal("iterations")
     if len(set(names)) != len(names):
         dup = sorted({x for x in names if names.count(x) > 1})
         raise NativeUnsupported(f"signals recorded twice: {', '.join(dup)}")
@@ -232,10 +227,9 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
                   row_val=np.asarray(b.row_val, float),
                   ipool=np.concatenate(b.ipool + [np.zeros(1, np.int32)]),
                   dpool=np.concatenate(b.dpool + [np.zeros(1)]),
-                  nl_i=np.asarray(nl_i or [np.zeros(NI, np.int32)], np.int32),
-                  nl_d=np.asarray(nl_d or [np.zeros(ND)], float),
-                  sig_i=np.asarray([s[0] for s in sig], np.int32),
-                  sig_d=np.asarray([s[1] for s in sig], float))
+                  records=np.frombuffer(bytes(b.records) or bytes(8), np.uint8).copy(),
+                  nl_at=np.asarray(b.nl_at or [0], np.int32),
+                  sig_at=np.asarray(b.sig_at, np.int32))
     if exact:
         arrays.update(dense_m=np.ascontiguousarray(M), dense_c=np.ascontiguousarray(C),
                       dense_k=np.ascontiguousarray(K), dense_am=np.abs(M), dense_ac=np.abs(C),
@@ -243,5 +237,5 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
         chosen = "exact"
     # The kernel reads raw pointers: every array C-contiguous (a reversed view is not).
     arrays = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
-    return Plan(model, arrays, names, len(nl_i), len(sig), chosen, n_perm, beta, gamma, rtol,
-                max_iterations)
+    return Plan(model, arrays, names, len(b.nl_at), len(b.sig_at), chosen, n_perm, beta, gamma,
+                rtol, max_iterations)
