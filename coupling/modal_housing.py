@@ -20,7 +20,7 @@ import dataclasses
 
 import numpy as np
 
-from rotor.elements import Nonlinear
+from rotor.elements import Nonlinear, kernel_motor_law
 from rotor.model import LinearBlock, RotorModel
 
 PREFIX = "housing"
@@ -164,6 +164,11 @@ class MotorReaction(Nonlinear):
         f_n -= self.motor.torque(t, self.w @ v) * self.u
         return None
 
+    def kernel_record(self, kernel):
+        """The native kernel's ``motor_reaction`` record (rotor/kernel/gk_records.h)."""
+        return kernel.element("motor_reaction", w=kernel.row(self.w), u=kernel.row(self.u),
+                              **kernel_motor_law(self.motor, kernel))
+
 
 class HousingSensors(Nonlinear):
     """Records the accelerations of the housing's sensor points, phi_sensors @ q''
@@ -187,6 +192,16 @@ class HousingSensors(Nonlinear):
             out[f"housing_{name}_accel_y_m_per_s2"] = float(ay)
             out[f"housing_{name}_accel_z_m_per_s2"] = float(az)
         return out
+
+    def kernel_signals(self, kernel):
+        """The native kernel's operations: a ``sig_row`` of the modal accelerations per
+        sensor and axis (rotor/kernel/gk_records.h)."""
+        for s, sensor in enumerate(self.sensors):
+            for d, axis in enumerate("xyz"):
+                w = np.zeros(kernel.n)
+                w[np.asarray(self.idx)] = self.phi[s, d]
+                kernel.signal("row", [f"housing_{sensor}_accel_{axis}_m_per_s2"],
+                              row=kernel.row(w), quantity=kernel.code("ACCELERATION"))
 
 
 def housed_seats(elements) -> list[str]:

@@ -6,7 +6,8 @@ Each element is a small frozen dataclass that knows
 - ``add_linear(layout, M, C, K)``: its linear part, added into the global matrices;
 - ``nonlinear(layout)``: a runtime object for its nonlinear part, or None.
 
-Runtime nonlinear objects follow the contract of :class:`Nonlinear`.
+Runtime nonlinear objects follow the contract of :class:`Nonlinear`; those the native
+kernel runs declare their kernel records (``kernel_record``, ``kernel_signals``).
 """
 from __future__ import annotations
 
@@ -28,6 +29,17 @@ class Nonlinear:
     factorization of the tangent. ``tangent`` lists rank-one terms ``(u, w, k, c)`` of the
     current state, meaning K_t += k u w^T and C_t += c u w^T (u: where the force acts,
     w: the gradient of what it depends on; u = w for a symmetric element).
+
+    An element the native kernel (rotor/kernel) runs declares it in its own class (a
+    subclass that changes the law must declare its own; otherwise the run falls back to
+    the Python engine and says why):
+
+    - ``kernel_record(kernel)``: its force law, one record of rotor/kernel/gk_records.h
+      filled through ``kernel`` (rotor/native/records.py :class:`KernelRecords`: rows, int
+      and double pools, ``kernel.element(record, signals=names, **fields)``), with the
+      names of the signals the kernel records for it, those of ``signals``, in order;
+    - ``kernel_signals(kernel)``: for an element that only reports, its signal
+      operations (``kernel.signal(operation, names, **fields)``).
     """
 
     name = ""
@@ -139,6 +151,12 @@ class _Unbalance(Nonlinear):
         f_n += F * math.cos(theta) * self.w2 + F * math.sin(theta) * self.w3
         return None
 
+    def kernel_record(self, kernel):
+        """The kernel's ``unbalance`` record (rotor/kernel/gk_records.h)."""
+        return kernel.element("unbalance", w_theta=kernel.row(self.w_theta),
+                              w2=kernel.row(self.w2), w3=kernel.row(self.w3),
+                              me=float(self.me), phase=float(self.phase))
+
 
 # -------------------------------------------------------------------------- bearings
 @dataclass(frozen=True)
@@ -195,6 +213,13 @@ class Bearing:
             return None
         return _BearingSignals(self, layout)
 
+    def kernel_law(self) -> dict:
+        """The bearing law's fields of the kernel's records (GK_BEARING_LAW_FIELDS of
+        rotor/kernel/gk_records.h; a = 0 and has_knee = 0 when there is no knee)."""
+        return dict(has_knee=int(self.a is not None), k1=float(self.k1),
+                    k2=float(self.k_axial_2), a=float(self.a or 0.0), c_a=float(self.c_a),
+                    k_r=float(self.k_r), c_r=float(self.c_r))
+
     def axial_force(self, e: float) -> float:
         """Axial spring force [N] at relative displacement e [m] (paper Eq. 14)."""
         k2 = self.k_axial_2
@@ -213,14 +238,26 @@ class _BearingSignals(Nonlinear):
     def evaluate(self, t, q, v, f_c, f_n):
         return None
 
+    def signal_names(self) -> list[str]:
+        """The names of ``signals``' entries, in order."""
+        n = self.name
+        return [f"bearing_{n}_axial_N", f"bearing_{n}_radial2_N", f"bearing_{n}_radial3_N",
+                f"bearing_{n}_axial_e_m"]
+
     def signals(self, t, q, v, a):
         b = self.bearing
         ea, e2, e3 = self.wa @ q, self.w2 @ q, self.w3 @ q
+        axial, radial2, radial3, axial_e = self.signal_names()
         # Force of the shaft on the seat, in the shaft frame [N].
-        return {f"bearing_{self.name}_axial_N": b.axial_force(ea) + b.c_a * (self.wa @ v),
-                f"bearing_{self.name}_radial2_N": b.k_r * e2 + b.c_r * (self.w2 @ v),
-                f"bearing_{self.name}_radial3_N": b.k_r * e3 + b.c_r * (self.w3 @ v),
-                f"bearing_{self.name}_axial_e_m": ea}
+        return {axial: b.axial_force(ea) + b.c_a * (self.wa @ v),
+                radial2: b.k_r * e2 + b.c_r * (self.w2 @ v),
+                radial3: b.k_r * e3 + b.c_r * (self.w3 @ v),
+                axial_e: ea}
+
+    def kernel_signals(self, kernel):
+        """The kernel's ``sig_bearing`` operation (rotor/kernel/gk_records.h)."""
+        kernel.signal("bearing", self.signal_names(), wa=kernel.row(self.wa),
+                      w2=kernel.row(self.w2), w3=kernel.row(self.w3), **self.bearing.kernel_law())
 
 
 class _BilinearAxial(_BearingSignals):
@@ -269,6 +306,17 @@ class _BilinearAxial(_BearingSignals):
         over = abs(self.wa @ q) - self.knee
         return 0.5 * self.dk * over * over if over > 0 else 0.0
 
+    def kernel_record(self, kernel):
+        """The kernel's ``bilinear`` record (rotor/kernel/gk_records.h), with the bearing's
+        four signals."""
+        if self.bearing.a is None:
+            raise kernel.unsupported(f"bearing {self.bearing.name}: a bilinear axial law "
+                                     "without a knee")
+        return kernel.element("bilinear", signals=self.signal_names(), wa=kernel.row(self.wa),
+                              w2=kernel.row(self.w2), w3=kernel.row(self.w3),
+                              dk=float(self.dk), knee=float(self.knee),
+                              **self.bearing.kernel_law())
+
 
 # ---------------------------------------------------------------------------- losses
 @dataclass(frozen=True)
@@ -304,9 +352,19 @@ class _QuadraticLoss(Nonlinear):
         f_n -= self.c * omega * abs(omega) * self.w
         return None
 
+    def signal_names(self) -> list[str]:
+        """The names of ``signals``' entries."""
+        return [f"loss_{self.name}_torque_Nm"]
+
     def signals(self, t, q, v, a):
         omega = self.w @ v
-        return {f"loss_{self.name}_torque_Nm": -self.c * omega * abs(omega)}
+        return {self.signal_names()[0]: -self.c * omega * abs(omega)}
+
+    def kernel_record(self, kernel):
+        """The kernel's ``quadratic_loss`` record (rotor/kernel/gk_records.h), with its
+        torque signal."""
+        return kernel.element("quadratic_loss", signals=self.signal_names(),
+                              w=kernel.row(self.w), c=float(self.c))
 
 
 # ----------------------------------------------------------------------------- motor
@@ -344,16 +402,81 @@ class Motor:
             return T0
         return T0 * (1.0 - math.cos(4.0 * math.pi * self.f_mains * (t - self.t_on)))
 
+    def kernel_law(self, kernel) -> dict:
+        """The motor law's fields of the kernel's records (GK_MOTOR_LAW_FIELDS of
+        rotor/kernel/gk_records.h), when T0 is one of the laws the kernel knows."""
+        law = getattr(self.T0, "kernel_law", None)
+        if law is None:
+            raise kernel.unsupported("motor: its torque law T0 is a Python callable the native "
+                                     "kernel does not know (only linear_motor_law and "
+                                     "table_motor_law)")
+        return dict(**law(kernel), pulsating=int(bool(self.pulsating)),
+                    f_mains=float(self.f_mains), t_on=float(self.t_on))
 
-def linear_motor_law(T_s: float, omega_0: float):
+
+def kernel_motor_law(motor, kernel) -> dict:
+    """``motor.kernel_law(kernel)`` for a :class:`Motor`; the kernel knows no other motor."""
+    if type(motor) is not Motor:
+        raise kernel.unsupported(f"motor of type {type(motor).__name__}")
+    return motor.kernel_law(kernel)
+
+
+class LinearMotorLaw:
+    """Universal-motor characteristic T0 = T_s (1 - omega / omega_0) [N m]: T_s the stall
+    torque [N m], omega_0 the no-load speed [rad/s]."""
+
+    __slots__ = ("T_s", "omega_0")
+
+    def __init__(self, T_s: float, omega_0: float):
+        self.T_s, self.omega_0 = T_s, omega_0
+
+    def __call__(self, omega: float) -> float:
+        return self.T_s * (1.0 - omega / self.omega_0)
+
+    def __repr__(self):
+        return f"linear_motor_law({self.T_s!r}, {self.omega_0!r})"
+
+    def kernel_law(self, kernel) -> dict:
+        return dict(law=kernel.code("MOTOR_LINEAR"), table=kernel.doubles(np.zeros(0)),
+                    n_table=0, T_s=float(self.T_s), omega_0=float(self.omega_0))
+
+
+class TableMotorLaw:
+    """T0(omega) interpolated in a table of speeds [rad/s] and torques [N m], held constant
+    beyond its ends."""
+
+    __slots__ = ("speeds", "torques")
+
+    def __init__(self, speeds, torques):
+        self.speeds, self.torques = np.asarray(speeds, float), np.asarray(torques, float)
+
+    def __call__(self, omega: float) -> float:
+        return float(np.interp(omega, self.speeds, self.torques))
+
+    def __repr__(self):
+        return f"table_motor_law({self.speeds.tolist()!r}, {self.torques.tolist()!r})"
+
+    def kernel_law(self, kernel) -> dict:
+        speeds, torques = self.speeds, self.torques
+        if speeds.ndim != 1 or speeds.shape != torques.shape or speeds.size < 1:
+            raise kernel.unsupported("motor: a torque table whose speeds and torques differ "
+                                     "in length")
+        if np.any(np.diff(speeds) <= 0):
+            raise kernel.unsupported("motor: a torque table whose speeds do not increase "
+                                     "strictly")
+        return dict(law=kernel.code("MOTOR_TABLE"),
+                    table=kernel.doubles(np.concatenate([speeds, torques])),
+                    n_table=len(speeds), T_s=0.0, omega_0=1.0)
+
+
+def linear_motor_law(T_s: float, omega_0: float) -> LinearMotorLaw:
     """Universal-motor characteristic T0 = T_s (1 - omega / omega_0) [N m]."""
-    return lambda omega: T_s * (1.0 - omega / omega_0)
+    return LinearMotorLaw(T_s, omega_0)
 
 
-def table_motor_law(speeds, torques):
+def table_motor_law(speeds, torques) -> TableMotorLaw:
     """T0(omega) interpolated in a table, held constant beyond its ends [N m]."""
-    speeds, torques = np.asarray(speeds, float), np.asarray(torques, float)
-    return lambda omega: float(np.interp(omega, speeds, torques))
+    return TableMotorLaw(speeds, torques)
 
 
 class _MotorTorque(Nonlinear):
@@ -365,8 +488,18 @@ class _MotorTorque(Nonlinear):
         f_n += self.motor.torque(t, self.w @ v) * self.w
         return None
 
+    def signal_names(self) -> list[str]:
+        """The names of ``signals``' entries."""
+        return ["motor_torque_Nm"]
+
     def signals(self, t, q, v, a):
         return {"motor_torque_Nm": self.motor.torque(t, self.w @ v)}
+
+    def kernel_record(self, kernel):
+        """The kernel's ``motor`` record (rotor/kernel/gk_records.h), with its torque
+        signal."""
+        return kernel.element("motor", signals=self.signal_names(), w=kernel.row(self.w),
+                              **kernel_motor_law(self.motor, kernel))
 
 
 # ------------------------------------------------------------------------ gyroscopic
@@ -381,3 +514,14 @@ class Gyroscopic(Nonlinear):
         omega = v[self.speed_dofs].mean()
         f_n -= omega * (self.G @ v)
         return None
+
+    def kernel_record(self, kernel):
+        """The kernel's ``gyroscopic`` record (rotor/kernel/gk_records.h): G in CSR, and
+        whole for the exact mode."""
+        speed = np.asarray(self.speed_dofs, int).ravel()
+        if speed.size == 0:
+            raise kernel.unsupported(f"{self.name}: no speed DOFs")
+        g_ptr, g_col, g_val = kernel.csr(self.G)
+        return kernel.element("gyroscopic", g_ptr=g_ptr, g_col=g_col, g_val=g_val,
+                              speed=kernel.ints(speed), n_speed=speed.size,
+                              g_dense=kernel.doubles(self.G) if kernel.exact else 0)

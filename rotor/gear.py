@@ -79,6 +79,24 @@ class PitchError:
             return c0 + (x - int(x)) * (c1 - c0), (c1 - c0) * n / TWO_PI
         raise ValueError(f"unknown pitch error kind {self.kind!r}")
 
+    def kernel_fields(self, kernel, member: str, who: str) -> dict:
+        """This error's fields of the kernel's gear record (GK_PITCH_ERROR_FIELDS of
+        rotor/kernel/gk_records.h) for ``member`` 'pinion' or 'gear'; ``who`` names the
+        gear in a refusal."""
+        code = _KERNEL_PITCH_KINDS.get(self.kind)
+        if code is None:
+            raise kernel.unsupported(f"{who}: pitch error kind {self.kind!r}")
+        table = np.asarray(self.table, float).ravel() if self.kind == "table" else np.zeros(0)
+        return {f"{member}_error_kind": kernel.code(code),
+                f"{member}_error_table": kernel.doubles(table),
+                f"{member}_error_n": len(table), f"{member}_error_e": float(self.e),
+                f"{member}_error_phase": float(self.phase)}
+
+
+# The kernel's codes of the pitch error kinds (GK_CONSTANTS of rotor/kernel/gk_records.h).
+_KERNEL_PITCH_KINDS = {"none": "PITCH_NONE", "paper": "PITCH_PAPER",
+                       "sinusoid": "PITCH_SINUSOID", "table": "PITCH_TABLE"}
+
 
 # ------------------------------------------------------------------------ geometry
 class GearGeometryError(ValueError):
@@ -339,6 +357,13 @@ class GearImpact(Nonlinear):
         return [(0.0, 0.0) if fl is None else (fl[4], fl[4] - fl[3])
                 for fl in self._flanks(q, v)]
 
+    def signal_names(self) -> list[str]:
+        """The names of ``signals``' entries, in order."""
+        n = self.name
+        return [f"{n}_S_m", f"{n}_backlash_forward_m", f"{n}_backlash_reverse_m",
+                f"{n}_impact_force_N", f"{n}_damping_force_N", f"{n}_contact_state",
+                f"{n}_pinion_accel_rad_per_s2", f"{n}_gear_accel_rad_per_s2"]
+
     def signals(self, t, q, v, a):
         E, _, _ = self._errors(q)
         S = self.w_S @ q + E
@@ -346,12 +371,20 @@ class GearImpact(Nonlinear):
         B_r = -S - (self.pen_rows[1] @ q - E - self.B0)
         (ff, dfd), (fr, drd) = self.contact_forces(q, v)
         state = (1 if ff > 0 else 0) - (1 if fr > 0 else 0)
-        n = self.name
-        return {f"{n}_S_m": S,
-                f"{n}_backlash_forward_m": B_f,
-                f"{n}_backlash_reverse_m": B_r,
-                f"{n}_impact_force_N": ff - fr,
-                f"{n}_damping_force_N": dfd - drd,
-                f"{n}_contact_state": float(state),
-                f"{n}_pinion_accel_rad_per_s2": self.w_theta_p @ a,
-                f"{n}_gear_accel_rad_per_s2": self.w_theta_g @ a}
+        return dict(zip(self.signal_names(),
+                        (S, B_f, B_r, ff - fr, dfd - drd, float(state), self.w_theta_p @ a,
+                         self.w_theta_g @ a)))
+
+    def kernel_record(self, kernel):
+        """The kernel's ``gear`` record (rotor/kernel/gk_records.h): both flanks' rows, the
+        contact law, both members' pitch errors, and the eight signals."""
+        pair, who = self.pair, f"gear {self.name}"
+        return kernel.element(
+            "gear", signals=self.signal_names(),
+            pen_forward=kernel.row(self.pen_rows[0]), pen_reverse=kernel.row(self.pen_rows[1]),
+            force_forward=kernel.row(self.force_rows[0]),
+            force_reverse=kernel.row(self.force_rows[1]), w_S=kernel.row(self.w_S),
+            w_theta_p=kernel.row(self.w_theta_p), w_theta_g=kernel.row(self.w_theta_g),
+            **pair.error_p.kernel_fields(kernel, "pinion", who),
+            **pair.error_g.kernel_fields(kernel, "gear", who),
+            k=float(self.k), c=float(self.c), B0=float(self.B0), sigma_g=float(self.sigma_g))

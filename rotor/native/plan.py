@@ -1,5 +1,11 @@
-"""The plan: a built RotorModel serialised into the arrays the kernel reads (see
-rotor/native/__init__.py)."""
+"""The plan: a built RotorModel serialised into the arrays and records the kernel reads
+(see rotor/native/__init__.py).
+
+Every nonlinear element and every reporter declares its own records through a
+:class:`~rotor.native.records.KernelRecords` (its class's ``kernel_record`` or
+``kernel_signals``, rotor/elements.py ``Nonlinear``); the plan adds the shaft speeds, the
+probes, the time and the iteration count, the matrices and the linear solver's split.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -7,12 +13,195 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..elements import Bearing, _BearingSignals, _BilinearAxial
-from ..gear import GearImpact
+from ..elements import Bearing
 from .library import NativeUnsupported, load
-from .records import (QUANTITIES, _bearing_law, _bearing_names, _Builder, _csr, _element_record,
-                      _element_signal_names, _is)
+from .records import QUANTITIES, KernelRecords, _csr
 from .run import _run
+
+
+@dataclass
+class Plan:
+    """A model serialised for the kernel; ``run`` integrates it."""
+
+    model: object
+    arrays: dict
+    names: list
+    n_nl: int
+    n_sig_ops: int
+    solver: str
+    n_perm: int
+    beta: float
+    gamma: float
+    rtol: float
+    max_iterations: int
+
+    def run(self, t_end: float, dt: float, max_halvings: int = 8, sample_interval: float = 0.0,
+            state_interval: float = 0.0, q0=None, v0=None, t0: float = 0.0,
+            progress: Optional[Callable] = None, progress_every_s: float = 2.0):
+        return _run(self, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0,
+                    t0, progress, progress_every_s)
+
+
+def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, probes=(),
+            rtol: float = 1e-8, max_iterations: int = 30, beta: float = 0.25,
+            gamma: float = 0.5, dt: Optional[float] = None, solver: str = "auto",
+            exact: bool = False) -> Plan:
+    """Serialise ``model`` for the kernel, or raise :class:`NativeUnsupported` naming what
+    the kernel does not implement. ``probes`` are the Recorder's (name, row, quantity);
+    ``dt`` [s] (the nominal step) only helps choose the solver.
+
+    ``exact``: evaluate with numpy's own arithmetic (BLAS ddot and dgemv on dense rows and
+    matrices, the dense LU per state), so that the run is bit for bit the Python engine's
+    on this machine and BLAS; slower (O(n^2) per iteration), for verification."""
+    _check_run(scheme, coupling, solver)
+    load()
+    M, C, K = _matrices(model)
+    kernel = KernelRecords(model.n, exact)
+    index = _declare_elements(model, kernel)
+    _declare_signals(model, kernel, index, probes)
+    _check_signal_names(model, probes, kernel.names)
+    arrays = _linear_arrays(model, M, C, K)
+    if exact and solver == "woodbury":
+        raise ValueError("the exact mode uses the dense solver")
+    split = None
+    if solver in ("auto", "woodbury") and not exact:
+        split = _split_base(model, dt or 1e-5, beta, gamma, kernel.tangent_slots,
+                            force=solver == "woodbury")
+    chosen, n_perm = "dense", 0
+    if split is not None:
+        arrays.update(_woodbury_arrays(kernel, *split))
+        chosen, n_perm = "woodbury", len(split[4])
+    arrays.update(_record_arrays(kernel))
+    if exact:
+        arrays.update(dense_m=np.ascontiguousarray(M), dense_c=np.ascontiguousarray(C),
+                      dense_k=np.ascontiguousarray(K), dense_am=np.abs(M), dense_ac=np.abs(C),
+                      dense_ak=np.abs(K), dense_rows=kernel.dense_rows())
+        chosen = "exact"
+    # The kernel reads raw pointers: every array C-contiguous (a reversed view is not).
+    arrays = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
+    return Plan(model, arrays, kernel.names, len(kernel.nl_at), len(kernel.sig_at), chosen,
+                n_perm, beta, gamma, rtol, max_iterations)
+
+
+def _check_run(scheme: str, coupling: Optional[str], solver: str) -> None:
+    if scheme != "newmark":
+        raise NativeUnsupported(f"scheme {scheme!r} is Python-only (the native kernel runs "
+                                "'newmark')")
+    if coupling not in (None, "condensed"):
+        raise NativeUnsupported(f"housing.coupling = {coupling!r} is Python-only (the native "
+                                "kernel runs the condensed coupling)")
+    if solver not in ("auto", "dense", "woodbury"):
+        raise ValueError(f"solver {solver!r}: expected 'auto', 'dense' or 'woodbury'")
+
+
+def _matrices(model):
+    n = model.n
+    M, C, K = (np.asarray(getattr(model, x), float) for x in ("M", "C", "K"))
+    for name, A in (("M", M), ("C", C), ("K", K)):
+        if A.shape != (n, n) or not np.all(np.isfinite(A)):
+            raise NativeUnsupported(f"the model's {name} is not a finite {n} x {n} matrix")
+    return M, C, K
+
+
+def _declared(obj, method: str):
+    """``method`` of obj's own class, or None: a subclass that inherits a record but may
+    change the law behind it is not taken for its base."""
+    return type(obj).__dict__.get(method)
+
+
+def _declare_elements(model, kernel: KernelRecords) -> dict:
+    """Every nonlinear element's record, in model order; {id(element): its index}."""
+    index = {}
+    for k, e in enumerate(model.nonlinear):
+        declare = _declared(e, "kernel_record")
+        if declare is None:
+            raise NativeUnsupported(f"nonlinear element {k}: element {getattr(e, 'name', '')!r}"
+                                    f" of type {type(e).__name__} is not in the native kernel")
+        declare(e, kernel)
+        if len(kernel.nl_at) != k + 1:
+            raise ValueError(f"{type(e).__name__}.kernel_record declared "
+                             f"{len(kernel.nl_at) - k} records, not one")
+        index[id(e)] = k
+    return index
+
+
+def _declare_signals(model, kernel: KernelRecords, index: dict, probes) -> None:
+    """The Recorder's signals, in its order: time, shaft speeds, the reporters' (an
+    element's own, or a reporter's operations), the probes, the iterations."""
+    kernel.signal("time", ["time_s"])
+    for shaft in model.layout.shafts:
+        idx = model.layout.shaft_torsion_indices(shaft)
+        kernel.signal("mean_v", [f"speed_{shaft}_rad_per_s"], idx=kernel.ints(idx), n=len(idx))
+    for e in model.reporters:
+        names = kernel.element_signals.get(index.get(id(e), -1))
+        if names:
+            kernel.signal("element", names, element=index[id(e)])
+        elif _declared(e, "kernel_signals") is not None:
+            _declared(e, "kernel_signals")(e, kernel)
+        else:
+            raise NativeUnsupported(f"reporter {getattr(e, 'name', '')!r} of type "
+                                    f"{type(e).__name__} is not in the native kernel")
+    for name, w, quantity in probes:
+        if quantity not in QUANTITIES:
+            raise NativeUnsupported(f"probe {name}: quantity {quantity!r}")
+        kernel.signal("row", [name], row=kernel.row(w), quantity=QUANTITIES[quantity])
+    kernel.signal("iterations", ["iterations"])
+
+
+def _check_signal_names(model, probes, names: list) -> None:
+    """The Python Recorder's names must be the kernel's (one evaluation at rest checks)."""
+    if len(set(names)) != len(names):
+        dup = sorted({x for x in names if names.count(x) > 1})
+        raise NativeUnsupported(f"signals recorded twice: {', '.join(dup)}")
+    zero = np.zeros(model.n)
+    py_names = (["time_s"] + [f"speed_{s}_rad_per_s" for s in model.layout.shafts]
+                + list(model.signals(0.0, zero, zero, zero)) + [p[0] for p in probes]
+                + ["iterations"])
+    if py_names != names:
+        raise NativeUnsupported("the model's signals are not the ones the native kernel "
+                                f"records ({sorted(set(py_names) ^ set(names))})")
+
+
+def _linear_arrays(model, M, C, K) -> dict:
+    """M, and C and K on one pattern, in CSR (the residual's too, unless split); the DOF
+    groups of the convergence test."""
+    m_ptr, m_col, m_val = _csr(M)
+    ck_ptr, ck_col, c_val, k_val = _csr_union([C, K])
+    return dict(m_ptr=m_ptr, m_col=m_col, m_val=m_val, ck_ptr=ck_ptr, ck_col=ck_col,
+                c_val=c_val, k_val=k_val, rs_ptr=ck_ptr, rs_col=ck_col, rsc_val=c_val,
+                rsk_val=k_val, group=_groups(model.dof_names))
+
+
+def _woodbury_arrays(kernel: KernelRecords, keep, K_b, C_b, M_b, terms) -> dict:
+    """The Woodbury solver's base (on its pattern ``keep``, in a bandwidth-reducing order),
+    the residual's C and K without the housed bearings, and their rank-one terms."""
+    # The base factors in reverse Cuthill-McKee order: the beam's axial and two bending
+    # chains and the torsion chains come apart, each a narrow band.
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    perm = np.asarray(reverse_cuthill_mckee(csr_matrix(keep), symmetric_mode=True), np.int32)
+    ix = np.ix_(perm, perm)
+    b_ptr, b_col, bk, bc, bm = _csr_union([K_b[ix], C_b[ix], M_b[ix]], keep[ix])
+    rs_ptr, rs_col, rsc, rsk = _csr_union([C_b, K_b])
+    perm_i = np.array([[kernel.row(u), kernel.row(w)] for u, w, _, _ in terms],
+                      np.int32).reshape(-1, 2)
+    perm_d = np.array([[k, c] for _, _, k, c in terms], float).reshape(-1, 2)
+    return dict(b_perm=perm, rs_ptr=rs_ptr, rs_col=rs_col, rsc_val=rsc, rsk_val=rsk,
+                b_ptr=b_ptr, b_col=b_col, bk_val=bk, bc_val=bc, bm_val=bm, perm_i=perm_i,
+                perm_d=perm_d)
+
+
+def _record_arrays(kernel: KernelRecords) -> dict:
+    """The rows, pools and records the elements and signal operations declared."""
+    return dict(row_ptr=np.asarray(kernel.row_ptr, np.int32),
+                row_idx=np.asarray(kernel.row_idx, np.int32),
+                row_val=np.asarray(kernel.row_val, float),
+                ipool=np.concatenate(kernel.ipool + [np.zeros(1, np.int32)]),
+                dpool=np.concatenate(kernel.dpool + [np.zeros(1)]),
+                records=np.frombuffer(bytes(kernel.records) or bytes(8), np.uint8).copy(),
+                nl_at=np.asarray(kernel.nl_at or [0], np.int32),
+                sig_at=np.asarray(kernel.sig_at, np.int32))
 
 
 def _csr_union(mats, keep=None):
@@ -44,11 +233,13 @@ def _groups(names) -> np.ndarray:
     return out
 
 
-def _split_base(model, dt: float, beta: float, gamma: float, force: bool = False):
+def _split_base(model, dt: float, beta: float, gamma: float, tangent_slots: int,
+                force: bool = False):
     """The Woodbury split of K_eff = K + cC C + cM M: a base (every linear term but the
     bearings that sit in a housing seat) and the housed bearings' rank-one terms
     (u, w, k, c). Returns (base pattern mask, K_b, C_b, M, terms) or None when the base
-    would not be cheaper than the dense matrix (unless ``force``). K_b and C_b are exact
+    would not be cheaper than the dense matrix (unless ``force``; ``tangent_slots``: the
+    elements' rank-one tangent terms, which cost as much each). K_b and C_b are exact
     (what is left of the housed bearings' entries is cancellation residue, set to zero):
     the residual uses them; the factorization uses them on the pattern ``keep``."""
     lay = model.layout
@@ -87,155 +278,8 @@ def _split_base(model, dt: float, beta: float, gamma: float, force: bool = False
     start = np.arange(n)
     np.minimum.at(start, np.maximum(i, j), np.minimum(i, j))
     envelope = int(np.sum(np.arange(n) - start))
-    n_slots = len(terms) + sum(2 if type(e) is GearImpact else 1 for e in model.nonlinear
-                               if type(e) in (GearImpact, _BilinearAxial))
+    n_slots = len(terms) + tangent_slots
     cost = 4 * envelope + 4 * n + 2 * n * n_slots
     if cost > 0.8 * n * n and not force:
         return None
     return keep, K_b, C_b, M, terms
-
-
-@dataclass
-class Plan:
-    """A model serialised for the kernel; ``run`` integrates it."""
-
-    model: object
-    arrays: dict
-    names: list
-    n_nl: int
-    n_sig_ops: int
-    solver: str
-    n_perm: int
-    beta: float
-    gamma: float
-    rtol: float
-    max_iterations: int
-
-    def run(self, t_end: float, dt: float, max_halvings: int = 8, sample_interval: float = 0.0,
-            state_interval: float = 0.0, q0=None, v0=None, t0: float = 0.0,
-            progress: Optional[Callable] = None, progress_every_s: float = 2.0):
-        return _run(self, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0,
-                    t0, progress, progress_every_s)
-
-
-def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, probes=(),
-            rtol: float = 1e-8, max_iterations: int = 30, beta: float = 0.25,
-            gamma: float = 0.5, dt: Optional[float] = None, solver: str = "auto",
-            exact: bool = False) -> Plan:
-    """Serialise ``model`` for the kernel, or raise :class:`NativeUnsupported` naming what
-    the kernel does not implement. ``probes`` are the Recorder's (name, row, quantity);
-    ``dt`` [s] (the nominal step) only helps choose the solver.
-
-    ``exact``: evaluate with numpy's own arithmetic (BLAS ddot and dgemv on dense rows and
-    matrices, the dense LU per state), so that the run is bit for bit the Python engine's
-    on this machine and BLAS; slower (O(n^2) per iteration), for verification."""
-    if scheme != "newmark":
-        raise NativeUnsupported(f"scheme {scheme!r} is Python-only (the native kernel runs "
-                                "'newmark')")
-    if coupling not in (None, "condensed"):
-        raise NativeUnsupported(f"housing.coupling = {coupling!r} is Python-only (the native "
-                                "kernel runs the condensed coupling)")
-    if solver not in ("auto", "dense", "woodbury"):
-        raise ValueError(f"solver {solver!r}: expected 'auto', 'dense' or 'woodbury'")
-    load()
-    n = model.n
-    M, C, K = (np.asarray(getattr(model, x), float) for x in ("M", "C", "K"))
-    for name, A in (("M", M), ("C", C), ("K", K)):
-        if A.shape != (n, n) or not np.all(np.isfinite(A)):
-            raise NativeUnsupported(f"the model's {name} is not a finite {n} x {n} matrix")
-    b = _Builder(n)
-    index = {}
-    for k, e in enumerate(model.nonlinear):
-        _element_record(e, b, f"nonlinear element {k}", exact)
-        index[id(e)] = k
-    # The Recorder's signals, in its order.
-    names = ["time_s"]
-    b.signal("time")
-    for shaft in model.layout.shafts:
-        idx = model.layout.shaft_torsion_indices(shaft)
-        names.append(f"speed_{shaft}_rad_per_s")
-        b.signal("mean_v", idx=b.ints(idx), n=len(idx))
-    for e in model.reporters:
-        if id(e) in index and _element_signal_names(e):
-            names += _element_signal_names(e)
-            b.signal("element", element=index[id(e)])
-        elif type(e) is _BearingSignals:
-            names += _bearing_names(e.name)
-            b.signal("bearing", wa=b.row(e.wa), w2=b.row(e.w2), w3=b.row(e.w3),
-                     **_bearing_law(e.bearing))
-        elif _is(e, "coupling.modal_housing", "HousingSensors"):
-            phi = np.asarray(e.phi, float)
-            for s, sensor in enumerate(e.sensors):
-                for d, axis in enumerate("xyz"):
-                    w = np.zeros(n)
-                    w[np.asarray(e.idx)] = phi[s, d]
-                    names.append(f"housing_{sensor}_accel_{axis}_m_per_s2")
-                    b.signal("row", row=b.row(w), quantity=QUANTITIES["acceleration"])
-        else:
-            raise NativeUnsupported(f"reporter {getattr(e, 'name', '')!r} of type "
-                                    f"{type(e).__name__} is not in the native kernel")
-    for name, w, quantity in probes:
-        if quantity not in QUANTITIES:
-            raise NativeUnsupported(f"probe {name}: quantity {quantity!r}")
-        names.append(name)
-        b.signal("row", row=b.row(w), quantity=QUANTITIES[quantity])
-    names.append("iterations")
-    b.signal("iterations")
-    if len(set(names)) != len(names):
-        dup = sorted({x for x in names if names.count(x) > 1})
-        raise NativeUnsupported(f"signals recorded twice: {', '.join(dup)}")
-    # The Python Recorder's names must be these (one evaluation at rest checks it).
-    zero = np.zeros(n)
-    py_names = (["time_s"] + [f"speed_{s}_rad_per_s" for s in model.layout.shafts]
-                + list(model.signals(0.0, zero, zero, zero)) + [p[0] for p in probes]
-                + ["iterations"])
-    if py_names != names:
-        raise NativeUnsupported("the model's signals are not the ones the native kernel "
-                                f"records ({sorted(set(py_names) ^ set(names))})")
-    m_ptr, m_col, m_val = _csr(M)
-    ck_ptr, ck_col, c_val, k_val = _csr_union([C, K])
-    arrays = dict(m_ptr=m_ptr, m_col=m_col, m_val=m_val, ck_ptr=ck_ptr, ck_col=ck_col,
-                  c_val=c_val, k_val=k_val, rs_ptr=ck_ptr, rs_col=ck_col, rsc_val=c_val,
-                  rsk_val=k_val, group=_groups(model.dof_names))
-    chosen, n_perm = "dense", 0
-    split = None
-    if exact and solver == "woodbury":
-        raise ValueError("the exact mode uses the dense solver")
-    if solver in ("auto", "woodbury") and not exact:
-        split = _split_base(model, dt or 1e-5, beta, gamma, force=solver == "woodbury")
-    if split is not None:
-        keep, K_b, C_b, M_b, terms = split
-        # The base factors in reverse Cuthill-McKee order: the beam's axial and two bending
-        # chains and the torsion chains come apart, each a narrow band.
-        from scipy.sparse import csr_matrix
-        from scipy.sparse.csgraph import reverse_cuthill_mckee
-
-        perm = np.asarray(reverse_cuthill_mckee(csr_matrix(keep), symmetric_mode=True),
-                          np.int32)
-        ix = np.ix_(perm, perm)
-        b_ptr, b_col, bk, bc, bm = _csr_union([K_b[ix], C_b[ix], M_b[ix]], keep[ix])
-        arrays["b_perm"] = perm
-        rs_ptr, rs_col, rsc, rsk = _csr_union([C_b, K_b])
-        arrays.update(rs_ptr=rs_ptr, rs_col=rs_col, rsc_val=rsc, rsk_val=rsk)
-        perm_i = np.array([[b.row(u), b.row(w)] for u, w, _, _ in terms], np.int32).reshape(-1, 2)
-        perm_d = np.array([[k, c] for _, _, k, c in terms], float).reshape(-1, 2)
-        arrays.update(b_ptr=b_ptr, b_col=b_col, bk_val=bk, bc_val=bc, bm_val=bm,
-                      perm_i=perm_i, perm_d=perm_d)
-        chosen, n_perm = "woodbury", len(terms)
-    arrays.update(row_ptr=np.asarray(b.row_ptr, np.int32),
-                  row_idx=np.asarray(b.row_idx, np.int32),
-                  row_val=np.asarray(b.row_val, float),
-                  ipool=np.concatenate(b.ipool + [np.zeros(1, np.int32)]),
-                  dpool=np.concatenate(b.dpool + [np.zeros(1)]),
-                  records=np.frombuffer(bytes(b.records) or bytes(8), np.uint8).copy(),
-                  nl_at=np.asarray(b.nl_at or [0], np.int32),
-                  sig_at=np.asarray(b.sig_at, np.int32))
-    if exact:
-        arrays.update(dense_m=np.ascontiguousarray(M), dense_c=np.ascontiguousarray(C),
-                      dense_k=np.ascontiguousarray(K), dense_am=np.abs(M), dense_ac=np.abs(C),
-                      dense_ak=np.abs(K), dense_rows=b.dense_rows())
-        chosen = "exact"
-    # The kernel reads raw pointers: every array C-contiguous (a reversed view is not).
-    arrays = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
-    return Plan(model, arrays, names, len(b.nl_at), len(b.sig_at), chosen, n_perm, beta, gamma,
-                rtol, max_iterations)

@@ -9,13 +9,9 @@ loads; rotor/kernel/gk_records.h says what every field means, with its unit.
 from __future__ import annotations
 
 import ctypes
-import inspect
 
 import numpy as np
 
-from ..elements import (Bearing, Gyroscopic, _BilinearAxial, _MotorTorque, _QuadraticLoss,
-                        _Unbalance, linear_motor_law, table_motor_law)
-from ..gear import GearImpact
 from .library import NativeUnsupported
 
 I32, F64 = ctypes.c_int32, ctypes.c_double
@@ -83,8 +79,6 @@ SIGNALS = {r.name: r for r in (
 CONSTANTS = {"PITCH_NONE": 0, "PITCH_PAPER": 1, "PITCH_SINUSOID": 2, "PITCH_TABLE": 3,
              "MOTOR_LINEAR": 0, "MOTOR_TABLE": 1,
              "DISPLACEMENT": 0, "VELOCITY": 1, "ACCELERATION": 2}
-PITCH_KINDS = {"none": CONSTANTS["PITCH_NONE"], "paper": CONSTANTS["PITCH_PAPER"],
-               "sinusoid": CONSTANTS["PITCH_SINUSOID"], "table": CONSTANTS["PITCH_TABLE"]}
 QUANTITIES = {"displacement": CONSTANTS["DISPLACEMENT"], "velocity": CONSTANTS["VELOCITY"],
               "acceleration": CONSTANTS["ACCELERATION"]}
 
@@ -126,12 +120,18 @@ def _field(f) -> str:
     return "missing" if f is None else f"{f[0]} ({f[1]} at byte {f[2]}, {f[3]} bytes)"
 
 
-# ----------------------------------------------------------------------- serialisation
-class _Builder:
-    """Collects the sparse rows, pools and records of a spec."""
+# ----------------------------------------------------------------------- the builder
+class KernelRecords:
+    """What an element fills its kernel records through (its ``kernel_record(kernel)`` or
+    ``kernel_signals(kernel)``, rotor/elements.py ``Nonlinear``): the sparse rows, the int
+    and double pools and the records of one spec, and the names of the recorded signals.
 
-    def __init__(self, n: int):
-        self.n = n
+    ``n`` is the model's DOF count, ``exact`` whether the run is the exact mode (which
+    needs some data whole).
+    """
+
+    def __init__(self, n: int, exact: bool = False):
+        self.n, self.exact = n, exact
         self.row_ptr, self.row_idx, self.row_val = [0], [], []
         self.ipool: list[np.ndarray] = []
         self.dpool: list[np.ndarray] = []
@@ -139,8 +139,13 @@ class _Builder:
         self.records = bytearray()
         self.nl_at: list[int] = []       # the elements' records, in model order
         self.sig_at: list[int] = []      # the signal operations' records, in recorder order
+        self.names: list[str] = []       # the recorded signals, in order
+        self.element_signals: dict[int, list[str]] = {}   # element index -> its signals
+        self.tangent_slots = 0           # the elements' rank-one tangent terms
 
+    # -- data
     def row(self, w) -> int:
+        """A sparse row (length n) of the spec; its index."""
         w = np.asarray(w, float).ravel()
         if w.shape != (self.n,):
             raise NativeUnsupported(f"a row of length {w.size}, expected {self.n}")
@@ -151,25 +156,50 @@ class _Builder:
         return len(self.row_ptr) - 2
 
     def ints(self, values) -> int:
+        """Values in the int pool; their offset."""
         a = np.asarray(values, np.int32).ravel()
         off, self._ni = self._ni, self._ni + a.size
         self.ipool.append(a)
         return off
 
     def doubles(self, values) -> int:
+        """Values in the double pool (a matrix row-major); their offset."""
         a = np.asarray(values, float).ravel()
         off, self._nd = self._nd, self._nd + a.size
         self.dpool.append(a)
         return off
 
-    def element(self, name: str, **fields) -> int:
-        """Append the element record ``name`` (every field given by name); its index."""
-        self.nl_at.append(self._append(ELEMENTS[name], fields))
-        return len(self.nl_at) - 1
+    def csr(self, A) -> tuple[int, int, int]:
+        """A matrix in CSR: the pool offsets of its row pointers, columns and values."""
+        ptr, col, val = _csr(A)
+        return self.ints(ptr), self.ints(col), self.doubles(val)
 
-    def signal(self, name: str, **fields) -> None:
-        """Append the signal operation ``sig_<name>`` (every field given by name)."""
-        self.sig_at.append(self._append(SIGNALS["sig_" + name], fields))
+    @staticmethod
+    def code(name: str) -> int:
+        """The kernel's code ``GK_<name>`` (GK_CONSTANTS of rotor/kernel/gk_records.h)."""
+        return CONSTANTS[name]
+
+    @staticmethod
+    def unsupported(why: str) -> NativeUnsupported:
+        """The refusal to raise when the kernel cannot run an element (``why`` names it)."""
+        return NativeUnsupported(why)
+
+    # -- records
+    def element(self, record: str, /, signals=(), **fields) -> int:
+        """Append the element record ``record`` (every field given by name) and the names of
+        the signals the kernel records for it (``signals``' order); its element index."""
+        cls = ELEMENTS[record]
+        self.nl_at.append(self._append(cls, fields))
+        index = len(self.nl_at) - 1
+        self.element_signals[index] = list(signals)
+        self.tangent_slots += cls.tangent_slots
+        return index
+
+    def signal(self, operation: str, names, /, **fields) -> None:
+        """Append the signal operation ``sig_<operation>`` (every field given by name),
+        which records the columns ``names``."""
+        self.sig_at.append(self._append(SIGNALS["sig_" + operation], fields))
+        self.names += list(names)
 
     def _append(self, cls, fields: dict) -> int:
         want = {f for f, _ in cls._fields_} - {"kind"}
@@ -182,6 +212,7 @@ class _Builder:
         return at
 
     def dense_rows(self) -> np.ndarray:
+        """Every row whole (n_rows x n), for the exact mode."""
         out = np.zeros((len(self.row_ptr) - 1, self.n))
         for r in range(len(self.row_ptr) - 1):
             a, b = self.row_ptr[r], self.row_ptr[r + 1]
@@ -199,120 +230,3 @@ def _csr(A):
         ptr.append(len(col))
     return (np.asarray(ptr, np.int32), np.asarray(col, np.int32),
             np.concatenate(val) if val else np.zeros(0))
-
-
-def _motor_law(motor):
-    """(law kind, T_s, omega_0, speeds, torques) of a Motor's T0, if it is one of
-    rotor.elements' laws."""
-    law = motor.T0
-    code = getattr(law, "__code__", None)
-    try:
-        free = inspect.getclosurevars(law).nonlocals
-    except TypeError:
-        free = {}
-    if code is not None and code is linear_motor_law(1.0, 1.0).__code__:
-        return 0, float(free["T_s"]), float(free["omega_0"]), np.zeros(0), np.zeros(0)
-    if code is not None and code is table_motor_law([0.0, 1.0], [0.0, 1.0]).__code__:
-        speeds = np.asarray(free["speeds"], float)
-        torques = np.asarray(free["torques"], float)
-        if speeds.ndim != 1 or speeds.shape != torques.shape or speeds.size < 1:
-            raise NativeUnsupported("motor: a torque table whose speeds and torques differ "
-                                    "in length")
-        if np.any(np.diff(speeds) <= 0):
-            raise NativeUnsupported("motor: a torque table whose speeds do not increase "
-                                    "strictly")
-        return 1, 0.0, 1.0, speeds, torques
-    raise NativeUnsupported("motor: its torque law T0 is a Python callable the native "
-                            "kernel does not know (only linear_motor_law and "
-                            "table_motor_law)")
-
-
-def _motor_fields(b: _Builder, motor) -> dict:
-    if type(motor).__name__ != "Motor":
-        raise NativeUnsupported(f"motor of type {type(motor).__name__}")
-    law, T_s, omega_0, speeds, torques = _motor_law(motor)
-    return dict(law=law, table=b.doubles(np.concatenate([speeds, torques])),
-                n_table=len(speeds), pulsating=int(bool(motor.pulsating)), T_s=T_s,
-                omega_0=omega_0, f_mains=float(motor.f_mains), t_on=float(motor.t_on))
-
-
-def _pitch(pe, b: _Builder, who: str, member: str) -> dict:
-    kind = PITCH_KINDS.get(pe.kind)
-    if kind is None:
-        raise NativeUnsupported(f"{who}: pitch error kind {pe.kind!r}")
-    table = np.asarray(pe.table, float).ravel() if pe.kind == "table" else np.zeros(0)
-    return {f"{member}_error_kind": kind, f"{member}_error_table": b.doubles(table),
-            f"{member}_error_n": len(table), f"{member}_error_e": float(pe.e),
-            f"{member}_error_phase": float(pe.phase)}
-
-
-# The housing's elements live in coupling.modal_housing (downstream of rotor): they are
-# recognised by name and checked by their attributes, without importing coupling.
-def _is(obj, module: str, name: str) -> bool:
-    t = type(obj)
-    return t.__name__ == name and t.__module__ == module
-
-
-def _element_record(e, b: _Builder, who: str, exact: bool = False):
-    if type(e) is GearImpact:
-        pair = e.pair
-        pitch = {**_pitch(pair.error_p, b, f"gear {e.name}", "pinion"),
-                 **_pitch(pair.error_g, b, f"gear {e.name}", "gear")}
-        return b.element("gear", pen_forward=b.row(e.pen_rows[0]),
-                         pen_reverse=b.row(e.pen_rows[1]), force_forward=b.row(e.force_rows[0]),
-                         force_reverse=b.row(e.force_rows[1]), w_S=b.row(e.w_S),
-                         w_theta_p=b.row(e.w_theta_p), w_theta_g=b.row(e.w_theta_g), **pitch,
-                         k=float(e.k), c=float(e.c), B0=float(e.B0), sigma_g=float(e.sigma_g))
-    if type(e) is _BilinearAxial:
-        br = e.bearing
-        if br.a is None:
-            raise NativeUnsupported(f"bearing {br.name}: a bilinear axial law without a knee")
-        return b.element("bilinear", wa=b.row(e.wa), w2=b.row(e.w2), w3=b.row(e.w3),
-                         dk=float(e.dk), knee=float(e.knee), **_bearing_law(br))
-    if type(e) is _QuadraticLoss:
-        return b.element("quadratic_loss", w=b.row(e.w), c=float(e.c))
-    if type(e) is _MotorTorque:
-        return b.element("motor", w=b.row(e.w), **_motor_fields(b, e.motor))
-    if type(e) is _Unbalance:
-        return b.element("unbalance", w_theta=b.row(e.w_theta), w2=b.row(e.w2),
-                         w3=b.row(e.w3), me=float(e.me), phase=float(e.phase))
-    if type(e) is Gyroscopic:
-        ptr, col, val = _csr(e.G)
-        speed = np.asarray(e.speed_dofs, int).ravel()
-        if speed.size == 0:
-            raise NativeUnsupported(f"{e.name}: no speed DOFs")
-        dense = b.doubles(np.asarray(e.G, float)) if exact else 0
-        return b.element("gyroscopic", g_ptr=b.ints(ptr), g_col=b.ints(col),
-                         g_val=b.doubles(val), speed=b.ints(speed), n_speed=speed.size,
-                         g_dense=dense)
-    if _is(e, "coupling.modal_housing", "MotorReaction"):
-        return b.element("motor_reaction", w=b.row(e.w), u=b.row(e.u),
-                         **_motor_fields(b, e.motor))
-    raise NativeUnsupported(f"{who}: element {getattr(e, 'name', '')!r} of type "
-                            f"{type(e).__name__} is not in the native kernel")
-
-
-def _bearing_law(br: Bearing) -> dict:
-    """The bearing law's fields (a = 0 when None: then no knee)."""
-    return dict(has_knee=int(br.a is not None), k1=float(br.k1), k2=float(br.k_axial_2),
-                a=float(br.a or 0.0), c_a=float(br.c_a), k_r=float(br.k_r), c_r=float(br.c_r))
-
-
-def _bearing_names(name):
-    return [f"bearing_{name}_axial_N", f"bearing_{name}_radial2_N",
-            f"bearing_{name}_radial3_N", f"bearing_{name}_axial_e_m"]
-
-
-def _element_signal_names(e) -> list[str]:
-    if type(e) is GearImpact:
-        n = e.name
-        return [f"{n}_S_m", f"{n}_backlash_forward_m", f"{n}_backlash_reverse_m",
-                f"{n}_impact_force_N", f"{n}_damping_force_N", f"{n}_contact_state",
-                f"{n}_pinion_accel_rad_per_s2", f"{n}_gear_accel_rad_per_s2"]
-    if type(e) is _BilinearAxial:
-        return _bearing_names(e.name)
-    if type(e) is _QuadraticLoss:
-        return [f"loss_{e.name}_torque_Nm"]
-    if type(e) is _MotorTorque:
-        return ["motor_torque_Nm"]
-    return []
