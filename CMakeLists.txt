@@ -24,10 +24,17 @@ set(GEARS_KERNEL_SOURCES
   rotor/kernel/gk_records.h
   rotor/kernel/linalg.cpp
   rotor/kernel/linalg.h
+  rotor/kernel/model.cpp
+  rotor/kernel/model.h
   rotor/kernel/numeric.h
   rotor/kernel/recorder.cpp
+  rotor/kernel/recorder.h
+  rotor/kernel/run.cpp
   rotor/kernel/run.h
-  rotor/kernel/step.cpp)
+  rotor/kernel/solver.cpp
+  rotor/kernel/solver.h
+  rotor/kernel/step.cpp
+  rotor/kernel/step.h)
 add_library(gears_kernel SHARED ${GEARS_KERNEL_SOURCES})   # (CMake compiles the .cpp files)
 
 # The library carries a hash of its sources, so that rotor/native.py refuses a stale build
@@ -41,8 +48,12 @@ foreach(src ${GEARS_KERNEL_SOURCES})
 endforeach()
 string(SHA1 GEARS_SOURCE_HASH "${GEARS_SOURCE_HASHES}")
 target_compile_definitions(gears_kernel PRIVATE GEARS_SOURCE_HASH="${GEARS_SOURCE_HASH}")
+# Only the C ABI (GK_API in gears_kernel.h) is exported: the kernel's own functions stay
+# internal to the library, so the compiler may inline them across its calls as it would in
+# one file.
 set_target_properties(gears_kernel PROPERTIES
   CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON
+  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON
   LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 target_include_directories(gears_kernel PRIVATE rotor/kernel)
 target_link_libraries(gears_kernel PRIVATE ${LAPACK_LIBRARIES})

@@ -1,251 +1,423 @@
-// GEARS kernel: the elements' force laws, potentials and signals (see run.h).
+// GEARS kernel: the elements' force laws, potentials and signals (elements.h), each a
+// transcription of its Python class, operation by operation.
 
-#include "run.h"
+#include "elements.h"
 
 #include <algorithm>
 #include <cmath>
 
 namespace gk {
 
-// ------------------------------------------------------------------------ forces
-// f_c, f_n at (t, q, v) as RotorModel.forces; sets the discrete-state bits.
-void Run::forces(double t, const double *q, const double *v, double *f_c, double *f_n,
-                 uint8_t *sbits) {
-  std::fill(f_c, f_c + n, 0.0);
-  std::fill(f_n, f_n + n, 0.0);
-  for (Element &e : nl) {
-    switch (e.kind) {
-      case GK_UNBALANCE: {
-        double theta = e.r[0].dot(q) + e.d[1];
-        double omega = e.r[0].dot(v);
-        double F = e.d[0] * omega * omega;
-        double Fc = F * std::cos(theta), Fs = F * std::sin(theta);
-        const Union &u = e.un[0];
-        const double *w2 = u.cols[0].data(), *w3 = u.cols[1].data();
-        for (size_t k = 0; k < u.idx.size(); ++k) f_n[u.idx[k]] += Fc * w2[k] + Fs * w3[k];
-        break;
-      }
-      case GK_BILINEAR: {
-        // the branch: +1 beyond the knee on the positive side, -1 on the negative side,
-        // 0 inside; the outer branches are distinct states (same tangent)
-        double ea = e.r[0].dot(q);
-        const double knee = e.d[1];
-        int branch = ea - knee > 0.0 ? 1 : (-ea - knee > 0.0 ? -1 : 0);
-        sbits[e.state_off] = (uint8_t)(branch == 0 ? 0 : (branch > 0 ? 1 : 2));
-        if (branch) {
-          double f = std::copysign(e.d[0] * (std::fabs(ea) - knee), ea);
-          const Row &w = e.r[0];
-          for (int32_t k = 0; k < w.n; ++k) f_c[w.idx[k]] -= f * w.val[k];
-        }
-        break;
-      }
-      case GK_QUADLOSS: {
-        double omega = e.r[0].dot(v);
-        double T = e.d[0] * omega * std::fabs(omega);
-        const Row &w = e.r[0];
-        for (int32_t k = 0; k < w.n; ++k) f_n[w.idx[k]] -= T * w.val[k];
-        break;
-      }
-      case GK_MOTOR: {
-        double T = e.motor.torque(t, e.r[0].dot(v));
-        const Row &w = e.r[0];
-        for (int32_t k = 0; k < w.n; ++k) f_n[w.idx[k]] += T * w.val[k];
-        break;
-      }
-      case GK_MOTOR_REACTION: {
-        double T = e.motor.torque(t, e.r[0].dot(v));
-        const Row &u = e.r[1];
-        for (int32_t k = 0; k < u.n; ++k) f_n[u.idx[k]] -= T * u.val[k];
-        break;
-      }
-      case GK_GYRO: {
-        // omega = v[speed_dofs].mean(); f_n -= omega * (G @ v)
-        double *vs = tmp.data();
-        for (int32_t k = 0; k < e.n_speed; ++k) vs[k] = v[e.speed[k]];
-        double omega = np_pairwise_sum(vs, e.n_speed) / (double)e.n_speed;
-        if (sp.exact) {
-          blas_mv(n, e.g_dense, v, tmp.data());
-          for (int i = 0; i < n; ++i) f_n[i] -= omega * tmp[i];
-          break;
-        }
-        for (int i = 0; i < n; ++i) {
-          int32_t p0 = e.g_ptr[i], p1 = e.g_ptr[i + 1];
-          if (p0 == p1) continue;
-          double g = 0.0;
-          for (int32_t p = p0; p < p1; ++p) g += e.g_val[p] * v[e.g_col[p]];
-          f_n[i] -= omega * g;
-        }
-        break;
-      }
-      case GK_GEAR:
-        gear_forces(e, q, v, f_c, f_n, sbits);
-        break;
-    }
-  }
-}
-
-void Run::gear_errors(const Element &e, const double *q, double &E, double &sp_, double &sg) const {
-  double Ep, dEp, Eg, dEg;
-  e.ep.eval(e.r[5].dot(q), Ep, dEp);
-  e.eg.eval(e.d[3] * e.r[6].dot(q), Eg, dEg);
-  E = Ep - Eg;
-  sp_ = dEp;
-  sg = -e.d[3] * dEg;
-}
-
-// Union columns of flank i: 0 pen, 1 w_theta_p, 2 w_theta_g, 3 force.
-void Run::gear_forces(Element &e, const double *q, const double *v, double *f_c, double *f_n,
-                      uint8_t *sbits) {
-  double E, sp_, sg;
-  gear_errors(e, q, E, sp_, sg);
-  const double k = e.d[0], c = e.d[1], B0 = e.d[2];
-  for (int i = 0; i < 2; ++i) {
-    double sign = i == 0 ? 1.0 : -1.0;
-    double dpen = e.r[i].dot(q) + sign * E - B0;
-    sbits[e.state_off + i] = 0;
-    if (dpen <= 0.0) continue;
-    const Union &u = e.un[i];
-    const size_t m = u.idx.size();
-    const double *pen = u.cols[0].data(), *wtp = u.cols[1].data(), *wtg = u.cols[2].data(),
-                 *wf = u.cols[3].data();
-    double *grad = tmp2.data();
-    bool plain = sp_ == 0.0 && sg == 0.0;
-    double gv = 0.0;
-    for (size_t kk = 0; kk < m; ++kk) {
-      grad[kk] = plain ? pen[kk] : pen[kk] + sign * (sp_ * wtp[kk] + sg * wtg[kk]);
-      gv += grad[kk] * v[u.idx[kk]];
-    }
-    if (sp.exact) gv = dense_grad_dot(u, grad, v);
-    double spring = k * dpen;
-    double total = std::max(spring + c * gv, 0.0);
-    for (size_t kk = 0; kk < m; ++kk) {
-      f_c[u.idx[kk]] -= spring * grad[kk];
-      f_n[u.idx[kk]] -= total * wf[kk] - spring * grad[kk];
-    }
-    sbits[e.state_off + i] = total > 0.0;
-  }
-}
-
-// exact mode: grad @ v over the whole row, as numpy does
-double Run::dense_grad_dot(const Union &u, const double *grad, const double *v) {
-  double *g = dense_tmp.data();
-  std::fill(g, g + n, 0.0);
-  for (size_t kk = 0; kk < u.idx.size(); ++kk) g[u.idx[kk]] = grad[kk];
-  return blas_dot(n, g, v);
-}
-
-// 0.5 q K q + the nonlinear potentials (RotorModel.potential); Kq = K q
-double Run::potential(const double *q, const double *Kq) {
-  double s = 0.0;
-  if (sp.exact) {
-    double *h = dense_tmp.data();
-    for (int i = 0; i < n; ++i) h[i] = 0.5 * q[i];
-    s = blas_dot(n, h, Kq);
-  } else {
-    for (int i = 0; i < n; ++i) s += (0.5 * q[i]) * Kq[i];
-  }
-  double Vn = 0.0;
-  for (const Element &e : nl) {
-    if (e.kind == GK_BILINEAR) {
-      double over = std::fabs(e.r[0].dot(q)) - e.d[1];
-      Vn += over > 0 ? 0.5 * e.d[0] * over * over : 0.0;
-    } else if (e.kind == GK_GEAR) {
-      double E, sp_, sg;
-      gear_errors(e, q, E, sp_, sg);
-      double Vg = 0.0;
-      for (int i = 0; i < 2; ++i) {
-        double sign = i == 0 ? 1.0 : -1.0;
-        double dpen = e.r[i].dot(q) + sign * E - e.d[2];
-        if (dpen > 0.0) Vg += 0.5 * e.d[0] * (dpen * dpen);
-      }
-      Vn += Vg;
-    }
-  }
-  return s + Vn;
-}
-
-double Run::energy(const State &s) {
-  double vmv = 0.0;
-  if (sp.exact) {
-    blas_mv(n, sp.dense_m, s.v.data(), tmp.data());
-    for (int i = 0; i < n; ++i) tmp2[i] = 0.5 * s.v[i];
-    vmv = blas_dot(n, tmp2.data(), tmp.data());
-  } else {
-    for (int i = 0; i < n; ++i) {
-      double mv = 0.0;
-      for (int32_t p = M.ptr[i]; p < M.ptr[i + 1]; ++p) mv += sp.m_val[p] * s.v[M.col[p]];
-      vmv += (0.5 * s.v[i]) * mv;
-    }
-  }
-  return vmv + potential(s.q.data(), s.Kq.data());
-}
-
-// bearing_<name>_axial_N, _radial2_N, _radial3_N, _axial_e_m (rotor/elements.py)
-// d: [2] k1, [3] k2, [4] a, [5] c_a, [6] k_r, [7] c_r
-int Run::bearing_signals(const Row *r, const double *d, bool has_a, const double *q,
-                                const double *v, double *out) {
-  double ea = r[0].dot(q), e2 = r[1].dot(q), e3 = r[2].dot(q);
-  double k1 = d[2], k2 = d[3], a = d[4];
+int BearingLaw::signals(const Row &wa, const Row &w2, const Row &w3, const double *q,
+                        const double *v, double *out) const {
+  // bearing_<name>_axial_N, _radial2_N, _radial3_N, _axial_e_m (rotor/elements.py
+  // _BearingSignals.signals)
+  double ea = wa.dot(q), e2 = w2.dot(q), e3 = w3.dot(q);
   double F;
-  if (!has_a || std::fabs(ea) <= a) F = k1 * ea;
+  if (!has_knee || std::fabs(ea) <= a) F = k1 * ea;
   else F = std::copysign(k1 * a + k2 * (std::fabs(ea) - a), ea);
-  out[0] = F + d[5] * r[0].dot(v);
-  out[1] = d[6] * e2 + d[7] * r[1].dot(v);
-  out[2] = d[6] * e3 + d[7] * r[2].dot(v);
+  out[0] = F + c_a * wa.dot(v);
+  out[1] = k_r * e2 + c_r * w2.dot(v);
+  out[2] = k_r * e3 + c_r * w3.dot(v);
   out[3] = ea;
   return 4;
 }
 
-int Run::element_signals(Element &e, double t, const double *q, const double *v, const double *a,
-                         double *out) {
-  switch (e.kind) {
-    case GK_BILINEAR: return bearing_signals(e.r, e.d, e.has_a, q, v, out);
-    case GK_QUADLOSS: {
-      double omega = e.r[0].dot(v);
-      out[0] = -e.d[0] * omega * std::fabs(omega);
-      return 1;
+namespace {
+
+// A member's cumulative pitch error E(theta) [m] and dE/dtheta (rotor/gear.py PitchError).
+struct PitchError {
+  int kind = GK_PITCH_NONE;
+  double e = 0.0, phase = 0.0;     // [m], [rad]
+  const double *table = nullptr;   // one value per tooth [m]
+  int32_t n = 0;
+  void eval(double theta, double &E, double &dE) const {
+    if (kind == GK_PITCH_NONE || (kind != GK_PITCH_TABLE && e == 0.0)) {
+      E = 0.0; dE = 0.0; return;
     }
-    case GK_MOTOR: out[0] = e.motor.torque(t, e.r[0].dot(v)); return 1;
-    case GK_GEAR: {
-      double E, sp_, sg;
-      gear_errors(e, q, E, sp_, sg);
-      double S = e.r[4].dot(q) + E;
-      double B0 = e.d[2], k = e.d[0], c = e.d[1];
-      double Bf = S - (e.r[0].dot(q) + E - B0);
-      double Br = -S - (e.r[1].dot(q) - E - B0);
-      double tot[2] = {0, 0}, damp[2] = {0, 0};
-      for (int i = 0; i < 2; ++i) {
-        double sign = i == 0 ? 1.0 : -1.0;
-        double dpen = e.r[i].dot(q) + sign * E - B0;
-        if (dpen <= 0.0) continue;
-        const Union &u = e.un[i];
-        const double *pen = u.cols[0].data(), *wtp = u.cols[1].data(), *wtg = u.cols[2].data();
-        bool plain = sp_ == 0.0 && sg == 0.0;
-        double gv = 0.0;
-        double *grad = tmp2.data();
-        for (size_t kk = 0; kk < u.idx.size(); ++kk) {
-          grad[kk] = plain ? pen[kk] : pen[kk] + sign * (sp_ * wtp[kk] + sg * wtg[kk]);
-          gv += grad[kk] * v[u.idx[kk]];
-        }
-        if (sp.exact) gv = dense_grad_dot(u, grad, v);
-        double spring = k * dpen;
-        double total = std::max(spring + c * gv, 0.0);
-        tot[i] = total;
-        damp[i] = total - spring;
-      }
-      double state = (tot[0] > 0 ? 1.0 : 0.0) - (tot[1] > 0 ? 1.0 : 0.0);
-      out[0] = S;
-      out[1] = Bf;
-      out[2] = Br;
-      out[3] = tot[0] - tot[1];
-      out[4] = damp[0] - damp[1];
-      out[5] = state;
-      out[6] = e.r[5].dot(a);
-      out[7] = e.r[6].dot(a);
-      return 8;
+    if (kind == GK_PITCH_PAPER) {  // the jump SAWTOOTH_JUMP_GUARD_RAD below each turn
+      double x = py_mod(theta, TWO_PI);
+      if (x > TWO_PI - 1e-9) x -= TWO_PI;
+      E = e * x / TWO_PI; dE = e / TWO_PI; return;
+    }
+    if (kind == GK_PITCH_SINUSOID) {
+      E = e * std::sin(theta + phase); dE = e * std::cos(theta + phase); return;
+    }
+    if (n == 0) { E = 0.0; dE = 0.0; return; }
+    double x = py_mod(theta, TWO_PI) / TWO_PI * (double)n;
+    if (!std::isfinite(x)) { E = NAN; dE = NAN; return; }
+    double ix = std::trunc(x);
+    int64_t k = ((int64_t)ix) % n;
+    double c0 = table[k], c1 = table[(k + 1) % n];
+    E = c0 + (x - ix) * (c1 - c0);
+    dE = (c1 - c0) * (double)n / TWO_PI;
+  }
+};
+
+// The motor torque T_m(t, omega) [N m] (rotor/elements.py Motor.torque).
+struct MotorLaw {
+  int law = GK_MOTOR_LINEAR;     // T_s (1 - omega / omega_0), or GK_MOTOR_TABLE
+  double T_s = 0.0, omega_0 = 1.0, f_mains = 50.0, t_on = 0.0;
+  bool pulsating = true;
+  const double *speeds = nullptr, *torques = nullptr;
+  int32_t n = 0;
+  template <class Record>
+  MotorLaw(const Record &rec, const gk_spec &sp)     // GK_MOTOR_LAW_FIELDS
+      : law(rec.law), T_s(rec.T_s), omega_0(rec.omega_0), f_mains(rec.f_mains),
+        t_on(rec.t_on), pulsating(rec.pulsating != 0), speeds(sp.dpool + rec.table),
+        torques(sp.dpool + rec.table + rec.n_table), n(rec.n_table) {
+    if (law == GK_MOTOR_TABLE && n < 1) throw Refusal("motor table without entries");
+  }
+  double torque(double t, double omega) const {
+    if (t < t_on) return 0.0;
+    double T0 = law == GK_MOTOR_LINEAR ? T_s * (1.0 - omega / omega_0)
+                                       : np_interp(omega, speeds, torques, n);
+    if (!pulsating) return T0;
+    return T0 * (1.0 - std::cos(4.0 * M_PI * f_mains * (t - t_on)));
+  }
+};
+
+// Disk unbalance (_Unbalance): m e omega^2 along the section's current angle.
+class Unbalance final : public Element {
+ public:
+  Unbalance(const gk_unbalance &rec, BuildContext &ctx)
+      : w_theta_(ctx.rows.row(rec.w_theta)), me_(rec.me), phase_(rec.phase) {
+    lateral_.build({ctx.rows.row(rec.w2), ctx.rows.row(rec.w3)});
+  }
+  void forces(double t, const double *q, const double *v, double *f_c, double *f_n,
+              uint8_t *bits, Workspace &ws) const override {
+    double theta = w_theta_.dot(q) + phase_;
+    double omega = w_theta_.dot(v);
+    double F = me_ * omega * omega;
+    double Fc = F * std::cos(theta), Fs = F * std::sin(theta);
+    const Union &u = lateral_;
+    const double *w2 = u.cols[0].data(), *w3 = u.cols[1].data();
+    for (size_t k = 0; k < u.idx.size(); ++k) f_n[u.idx[k]] += Fc * w2[k] + Fs * w3[k];
+  }
+
+ private:
+  Row w_theta_;
+  Union lateral_;            // w2, w3
+  double me_, phase_;        // [kg m], [rad]
+};
+
+// The axial law beyond a bearing's knee (_BilinearAxial), and the bearing's signals.
+class BilinearAxial final : public Element {
+ public:
+  BilinearAxial(const gk_bilinear &rec, BuildContext &ctx)
+      : wa_(ctx.rows.row(rec.wa)), w2_(ctx.rows.row(rec.w2)), w3_(ctx.rows.row(rec.w3)),
+        dk_(rec.dk), knee_(rec.knee), law_(BearingLaw::of(rec)) {
+    slot_ = ctx.add_slot(wa_, wa_, dk_, 0.0);
+    state_bits = 1;
+  }
+  void forces(double t, const double *q, const double *v, double *f_c, double *f_n,
+              uint8_t *bits, Workspace &ws) const override {
+    // the branch: +1 beyond the knee on the positive side, -1 on the negative side,
+    // 0 inside; the outer branches are distinct states (same tangent)
+    double ea = wa_.dot(q);
+    int branch = ea - knee_ > 0.0 ? 1 : (-ea - knee_ > 0.0 ? -1 : 0);
+    bits[state_off] = (uint8_t)(branch == 0 ? 0 : (branch > 0 ? 1 : 2));
+    if (branch) {
+      double f = std::copysign(dk_ * (std::fabs(ea) - knee_), ea);
+      for (int32_t k = 0; k < wa_.n; ++k) f_c[wa_.idx[k]] -= f * wa_.val[k];
     }
   }
-  return 0;
+  double potential(const double *q) const override {
+    double over = std::fabs(wa_.dot(q)) - knee_;
+    return over > 0 ? 0.5 * dk_ * over * over : 0.0;
+  }
+  int n_signals() const override { return 4; }
+  int signals(double t, const double *q, const double *v, const double *a, double *out,
+              Workspace &ws) const override {
+    return law_.signals(wa_, w2_, w3_, q, v, out);
+  }
+  void active_slots(const uint8_t *bits, std::vector<int32_t> &out) const override {
+    if (bits[state_off]) out.push_back(slot_);
+  }
+
+ private:
+  Row wa_, w2_, w3_;
+  double dk_, knee_;         // k2 - k1 [N/m], a [m]
+  BearingLaw law_;
+  int32_t slot_;
+};
+
+// A fan's loss torque -c omega |omega| (_QuadraticLoss).
+class QuadraticLoss final : public Element {
+ public:
+  QuadraticLoss(const gk_quadratic_loss &rec, BuildContext &ctx)
+      : w_(ctx.rows.row(rec.w)), c_(rec.c) {}
+  void forces(double t, const double *q, const double *v, double *f_c, double *f_n,
+              uint8_t *bits, Workspace &ws) const override {
+    double omega = w_.dot(v);
+    double T = c_ * omega * std::fabs(omega);
+    for (int32_t k = 0; k < w_.n; ++k) f_n[w_.idx[k]] -= T * w_.val[k];
+  }
+  int n_signals() const override { return 1; }
+  int signals(double t, const double *q, const double *v, const double *a, double *out,
+              Workspace &ws) const override {
+    double omega = w_.dot(v);
+    out[0] = -c_ * omega * std::fabs(omega);
+    return 1;
+  }
+
+ private:
+  Row w_;
+  double c_;                 // [N m s^2/rad^2]
+};
+
+// The motor torque on the armature (_MotorTorque).
+class MotorTorque final : public Element {
+ public:
+  MotorTorque(const gk_motor &rec, BuildContext &ctx)
+      : w_(ctx.rows.row(rec.w)), motor_(rec, ctx.sp) {}
+  void forces(double t, const double *q, const double *v, double *f_c, double *f_n,
+              uint8_t *bits, Workspace &ws) const override {
+    double T = motor_.torque(t, w_.dot(v));
+    for (int32_t k = 0; k < w_.n; ++k) f_n[w_.idx[k]] += T * w_.val[k];
+  }
+  int n_signals() const override { return 1; }
+  int signals(double t, const double *q, const double *v, const double *a, double *out,
+              Workspace &ws) const override {
+    out[0] = motor_.torque(t, w_.dot(v));
+    return 1;
+  }
+
+ private:
+  Row w_;
+  MotorLaw motor_;
+};
+
+// The motor torque's reaction on the housing's modal coordinates (MotorReaction).
+class MotorReaction final : public Element {
+ public:
+  MotorReaction(const gk_motor_reaction &rec, BuildContext &ctx)
+      : w_(ctx.rows.row(rec.w)), u_(ctx.rows.row(rec.u)), motor_(rec, ctx.sp) {}
+  void forces(double t, const double *q, const double *v, double *f_c, double *f_n,
+              uint8_t *bits, Workspace &ws) const override {
+    double T = motor_.torque(t, w_.dot(v));
+    for (int32_t k = 0; k < u_.n; ++k) f_n[u_.idx[k]] -= T * u_.val[k];
+  }
+
+ private:
+  Row w_, u_;
+  MotorLaw motor_;
+};
+
+// Gyroscopic forces -Omega G v of one shaft (Gyroscopic).
+class Gyroscopic final : public Element {
+ public:
+  Gyroscopic(const gk_gyroscopic &rec, BuildContext &ctx)
+      : g_ptr_(ctx.sp.ipool + rec.g_ptr), g_col_(ctx.sp.ipool + rec.g_col),
+        g_val_(ctx.sp.dpool + rec.g_val), speed_(ctx.sp.ipool + rec.speed),
+        n_speed_(rec.n_speed), g_dense_(ctx.sp.exact ? ctx.sp.dpool + rec.g_dense : nullptr) {
+    if (n_speed_ < 1) throw Refusal("gyroscopic element without speed DOFs");
+  }
+  void forces(double t, const double *q, const double *v, double *f_c, double *f_n,
+              uint8_t *bits, Workspace &ws) const override {
+    // omega = v[speed_dofs].mean(); f_n -= omega * (G @ v)
+    const int n = ws.n;
+    double *vs = ws.tmp.data();
+    for (int32_t k = 0; k < n_speed_; ++k) vs[k] = v[speed_[k]];
+    double omega = np_pairwise_sum(vs, n_speed_) / (double)n_speed_;
+    if (ws.exact) {
+      blas_mv(n, g_dense_, v, ws.tmp.data());
+      for (int i = 0; i < n; ++i) f_n[i] -= omega * ws.tmp[i];
+      return;
+    }
+    for (int i = 0; i < n; ++i) {
+      int32_t p0 = g_ptr_[i], p1 = g_ptr_[i + 1];
+      if (p0 == p1) continue;
+      double g = 0.0;
+      for (int32_t p = p0; p < p1; ++p) g += g_val_[p] * v[g_col_[p]];
+      f_n[i] -= omega * g;
+    }
+  }
+
+ private:
+  const int32_t *g_ptr_, *g_col_;
+  const double *g_val_;      // G in CSR [kg m^2]
+  const int32_t *speed_;     // the shaft's torsion DOFs
+  int32_t n_speed_;
+  const double *g_dense_;    // exact mode: G, n x n row-major
+};
+
+// The gear impact element (GearImpact): per flank (0 forward, 1 reverse) a penetration
+// and, while it is positive, the no-pull load along the flank's force row.
+class GearImpact final : public Element {
+ public:
+  GearImpact(const gk_gear &rec, BuildContext &ctx);
+  void forces(double t, const double *q, const double *v, double *f_c, double *f_n,
+              uint8_t *bits, Workspace &ws) const override;
+  double potential(const double *q) const override;
+  int n_signals() const override { return 8; }
+  int signals(double t, const double *q, const double *v, const double *a, double *out,
+              Workspace &ws) const override;
+  void active_slots(const uint8_t *bits, std::vector<int32_t> &out) const override {
+    for (int i = 0; i < 2; ++i)
+      if (bits[state_off + i]) out.push_back(slot_[i]);
+  }
+
+ private:
+  // E = E_p - E_g [m] and its slopes on theta_p and theta_g (GearImpact._errors)
+  void errors(const double *q, double &E, double &sp, double &sg) const;
+  double penetration(int i, const double *q, double E) const {
+    const double sign = i == 0 ? 1.0 : -1.0;
+    return pen_[i].dot(q) + sign * E - B0_;
+  }
+  // flank i in contact (d > 0): its penetration gradient (into ws.grad, on the union of
+  // its rows), the spring force k d and the no-pull total max(k d + c d', 0) [N]
+  void load(int i, double dpen, const double *v, double E_slope_p, double E_slope_g,
+            Workspace &ws, double &spring, double &total) const;
+  Row pen_[2], force_[2], w_S_, w_theta_p_, w_theta_g_;
+  Union flank_[2];           // columns: 0 penetration, 1 w_theta_p, 2 w_theta_g, 3 force
+  PitchError ep_, eg_;
+  double k_, c_, B0_, sigma_g_;   // [N/m], [N s/m], [m], +-1
+  int32_t slot_[2];
+};
+
+GearImpact::GearImpact(const gk_gear &rec, BuildContext &ctx)
+    : w_S_(ctx.rows.row(rec.w_S)), w_theta_p_(ctx.rows.row(rec.w_theta_p)),
+      w_theta_g_(ctx.rows.row(rec.w_theta_g)), k_(rec.k), c_(rec.c), B0_(rec.B0),
+      sigma_g_(rec.sigma_g) {
+  pen_[0] = ctx.rows.row(rec.pen_forward);
+  pen_[1] = ctx.rows.row(rec.pen_reverse);
+  force_[0] = ctx.rows.row(rec.force_forward);
+  force_[1] = ctx.rows.row(rec.force_reverse);
+  const gk_spec &sp = ctx.sp;
+  ep_.kind = rec.pinion_error_kind;
+  ep_.table = sp.dpool + rec.pinion_error_table;
+  ep_.n = rec.pinion_error_n;
+  ep_.e = rec.pinion_error_e;
+  ep_.phase = rec.pinion_error_phase;
+  eg_.kind = rec.gear_error_kind;
+  eg_.table = sp.dpool + rec.gear_error_table;
+  eg_.n = rec.gear_error_n;
+  eg_.e = rec.gear_error_e;
+  eg_.phase = rec.gear_error_phase;
+  for (int i = 0; i < 2; ++i) {
+    flank_[i].build({pen_[i], w_theta_p_, w_theta_g_, force_[i]});
+    ctx.widest_union = std::max(ctx.widest_union, flank_[i].idx.size());
+    // K_t += k u w^T: u the force row, w the penetration row
+    slot_[i] = ctx.add_slot(force_[i], pen_[i], k_, c_);
+  }
+  state_bits = 2;
+}
+
+void GearImpact::errors(const double *q, double &E, double &sp, double &sg) const {
+  double Ep, dEp, Eg, dEg;
+  ep_.eval(w_theta_p_.dot(q), Ep, dEp);
+  eg_.eval(sigma_g_ * w_theta_g_.dot(q), Eg, dEg);
+  E = Ep - Eg;
+  sp = dEp;
+  sg = -sigma_g_ * dEg;
+}
+
+void GearImpact::load(int i, double dpen, const double *v, double sp, double sg,
+                      Workspace &ws, double &spring, double &total) const {
+  const double sign = i == 0 ? 1.0 : -1.0;
+  const Union &u = flank_[i];
+  const size_t m = u.idx.size();
+  const double *pen = u.cols[0].data(), *wtp = u.cols[1].data(), *wtg = u.cols[2].data();
+  double *grad = ws.grad.data();
+  bool plain = sp == 0.0 && sg == 0.0;
+  double gv = 0.0;
+  for (size_t kk = 0; kk < m; ++kk) {
+    grad[kk] = plain ? pen[kk] : pen[kk] + sign * (sp * wtp[kk] + sg * wtg[kk]);
+    gv += grad[kk] * v[u.idx[kk]];
+  }
+  if (ws.exact) {   // grad @ v over the whole row, as numpy does
+    double *g = ws.dense.data();
+    std::fill(g, g + ws.n, 0.0);
+    for (size_t kk = 0; kk < m; ++kk) g[u.idx[kk]] = grad[kk];
+    gv = blas_dot(ws.n, g, v);
+  }
+  spring = k_ * dpen;
+  total = std::max(spring + c_ * gv, 0.0);
+}
+
+void GearImpact::forces(double t, const double *q, const double *v, double *f_c,
+                        double *f_n, uint8_t *bits, Workspace &ws) const {
+  double E, sp, sg;
+  errors(q, E, sp, sg);
+  for (int i = 0; i < 2; ++i) {
+    double dpen = penetration(i, q, E);
+    bits[state_off + i] = 0;
+    if (dpen <= 0.0) continue;
+    double spring, total;
+    load(i, dpen, v, sp, sg, ws, spring, total);
+    const Union &u = flank_[i];
+    const double *wf = u.cols[3].data(), *grad = ws.grad.data();
+    // The load acts at the pitch point along m (wf); -spring * grad has the potential
+    // k d^2 / 2, the rest is non-conservative (gear.py evaluate).
+    for (size_t kk = 0; kk < u.idx.size(); ++kk) {
+      f_c[u.idx[kk]] -= spring * grad[kk];
+      f_n[u.idx[kk]] -= total * wf[kk] - spring * grad[kk];
+    }
+    bits[state_off + i] = total > 0.0;
+  }
+}
+
+double GearImpact::potential(const double *q) const {
+  double E, sp, sg;
+  errors(q, E, sp, sg);
+  double V = 0.0;
+  for (int i = 0; i < 2; ++i) {
+    double dpen = penetration(i, q, E);
+    if (dpen > 0.0) V += 0.5 * k_ * (dpen * dpen);
+  }
+  return V;
+}
+
+int GearImpact::signals(double t, const double *q, const double *v, const double *a,
+                        double *out, Workspace &ws) const {
+  double E, sp, sg;
+  errors(q, E, sp, sg);
+  double S = w_S_.dot(q) + E;
+  double Bf = S - (pen_[0].dot(q) + E - B0_);
+  double Br = -S - (pen_[1].dot(q) - E - B0_);
+  double tot[2] = {0, 0}, damp[2] = {0, 0};
+  for (int i = 0; i < 2; ++i) {
+    double dpen = penetration(i, q, E);
+    if (dpen <= 0.0) continue;
+    double spring, total;
+    load(i, dpen, v, sp, sg, ws, spring, total);
+    tot[i] = total;
+    damp[i] = total - spring;
+  }
+  double state = (tot[0] > 0 ? 1.0 : 0.0) - (tot[1] > 0 ? 1.0 : 0.0);
+  out[0] = S;                      // _S_m
+  out[1] = Bf;                     // _backlash_forward_m
+  out[2] = Br;                     // _backlash_reverse_m
+  out[3] = tot[0] - tot[1];        // _impact_force_N
+  out[4] = damp[0] - damp[1];      // _damping_force_N
+  out[5] = state;                  // _contact_state
+  out[6] = w_theta_p_.dot(a);      // _pinion_accel_rad_per_s2
+  out[7] = w_theta_g_.dot(a);      // _gear_accel_rad_per_s2
+  return 8;
+}
+
+}  // namespace
+
+std::unique_ptr<Element> make_element(const Records &records, int32_t at, BuildContext &ctx) {
+  const int32_t kind = records.kind(at);
+  switch (kind) {
+    case GK_UNBALANCE:
+      return std::make_unique<Unbalance>(records.get<gk_unbalance>(at), ctx);
+    case GK_BILINEAR:
+      return std::make_unique<BilinearAxial>(records.get<gk_bilinear>(at), ctx);
+    case GK_QUADLOSS:
+      return std::make_unique<QuadraticLoss>(records.get<gk_quadratic_loss>(at), ctx);
+    case GK_MOTOR:
+      return std::make_unique<MotorTorque>(records.get<gk_motor>(at), ctx);
+    case GK_MOTOR_REACTION:
+      return std::make_unique<MotorReaction>(records.get<gk_motor_reaction>(at), ctx);
+    case GK_GYRO:
+      return std::make_unique<Gyroscopic>(records.get<gk_gyroscopic>(at), ctx);
+    case GK_GEAR:
+      return std::make_unique<GearImpact>(records.get<gk_gear>(at), ctx);
+  }
+  throw Refusal("unknown nonlinear element kind " + std::to_string(kind));
 }
 
 }  // namespace gk

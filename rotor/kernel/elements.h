@@ -1,85 +1,124 @@
-// GEARS kernel: the nonlinear elements' data and the signal operations (see run.h).
+// GEARS kernel: the nonlinear elements' force laws (elements.cpp), each built from its
+// record of gk_records.h, and what they share with the rest of the kernel.
+//
+// Each element kind transcribes its Python class (rotor/elements.py, rotor/gear.py,
+// coupling/modal_housing.py): evaluate -> forces, potential, signals, and the rank-one
+// tangent terms of its discrete states (tangent -> active_slots).
 #ifndef GEARS_KERNEL_ELEMENTS_H
 #define GEARS_KERNEL_ELEMENTS_H
 
 #include <cstdint>
+#include <cstring>
+#include <memory>
+#include <string>
+#include <vector>
 
 #include "gears_kernel.h"
 #include "linalg.h"
 
 namespace gk {
 
-struct PitchError {
-  int kind = 0;          // 0 none, 1 paper, 2 sinusoid, 3 table
-  double e = 0.0, phase = 0.0;
-  const double *table = nullptr;
-  int32_t n = 0;
-  // E(theta) [m] and dE/dtheta (rotor/gear.py PitchError.__call__)
-  void eval(double theta, double &E, double &dE) const {
-    if (kind == 0 || (kind != 3 && e == 0.0)) { E = 0.0; dE = 0.0; return; }
-    if (kind == 1) {     // the jump SAWTOOTH_JUMP_GUARD_RAD below each turn, as gear.py
-      double x = py_mod(theta, TWO_PI);
-      if (x > TWO_PI - 1e-9) x -= TWO_PI;
-      E = e * x / TWO_PI; dE = e / TWO_PI; return;
-    }
-    if (kind == 2) { E = e * std::sin(theta + phase); dE = e * std::cos(theta + phase); return; }
-    if (n == 0) { E = 0.0; dE = 0.0; return; }
-    double x = py_mod(theta, TWO_PI) / TWO_PI * (double)n;
-    if (!std::isfinite(x)) { E = NAN; dE = NAN; return; }
-    double ix = std::trunc(x);
-    int64_t k = ((int64_t)ix) % n;
-    double c0 = table[k], c1 = table[(k + 1) % n];
-    E = c0 + (x - ix) * (c1 - c0);
-    dE = (c1 - c0) * (double)n / TWO_PI;
+// Scratch the force laws share (one evaluation at a time), and what of the run they need.
+struct Workspace {
+  int n = 0;                 // DOFs
+  bool exact = false;        // numpy's arithmetic (gk_spec.exact)
+  Vec tmp;                   // n
+  Vec grad;                  // the widest union of an element's rows
+  Vec dense;                 // n: a union's values spread over the whole row (exact mode)
+};
+
+// The spec's records (gk_records.h): each a struct gk_<record> at a byte offset, read by
+// copy (the records are bytes, not typed memory).
+class Records {
+ public:
+  explicit Records(const gk_spec &sp) : sp_(sp) {}
+  int32_t kind(int32_t at) const {      // the record's first field
+    check(at, sizeof(int32_t));
+    int32_t k;
+    std::memcpy(&k, sp_.records + at, sizeof(k));
+    return k;
+  }
+  template <class Record>
+  Record get(int32_t at) const {
+    check(at, sizeof(Record));
+    Record rec;
+    std::memcpy(&rec, sp_.records + at, sizeof(Record));
+    return rec;
+  }
+
+ private:
+  void check(int32_t at, size_t size) const {
+    if (at < 0 || at % 8 != 0 || (int64_t)at + (int64_t)size > sp_.records_size)
+      throw Refusal("a record at byte " + std::to_string(at) + " outside the " +
+                    std::to_string(sp_.records_size) + " bytes of records");
+  }
+  const gk_spec &sp_;
+};
+
+// What an element's build from its record uses and adds to.
+struct BuildContext {
+  const gk_spec &sp;
+  RowTable &rows;
+  std::vector<Slot> &slots;          // the Woodbury candidates (permanent terms first)
+  size_t widest_union = 1;           // the widest union of an element's rows
+  // A tangent term K_t += k u w^T, C_t += c u w^T of the element; its slot index.
+  int32_t add_slot(const Row &u, const Row &w, double k, double c) {
+    Slot s;
+    s.u = u;
+    s.w = w;
+    s.k = k;
+    s.c = c;
+    slots.push_back(s);
+    return (int32_t)slots.size() - 1;
   }
 };
 
-struct MotorLaw {
-  int law = 0;           // 0 linear T_s (1 - omega / omega_0), 1 table
-  double T_s = 0.0, omega_0 = 1.0, f_mains = 50.0, t_on = 0.0;
-  bool pulsating = true;
-  const double *speeds = nullptr, *torques = nullptr;
-  int32_t n = 0;
-  double torque(double t, double omega) const {
-    if (t < t_on) return 0.0;
-    double T0 = law == 0 ? T_s * (1.0 - omega / omega_0) : np_interp(omega, speeds, torques, n);
-    if (!pulsating) return T0;
-    return T0 * (1.0 - std::cos(4.0 * M_PI * f_mains * (t - t_on)));
+// A nonlinear element of RotorModel.nonlinear (rotor/elements.py Nonlinear).
+class Element {
+ public:
+  virtual ~Element() = default;
+  // f_c, f_n += the element's forces at (t, q, v) (Nonlinear.evaluate: f_c the part with a
+  // potential); writes its discrete-state bits at bits[state_off ...].
+  virtual void forces(double t, const double *q, const double *v, double *f_c, double *f_n,
+                      uint8_t *bits, Workspace &ws) const = 0;
+  // Its potential at q [J] (Nonlinear.potential).
+  virtual double potential(const double *q) const { return 0.0; }
+  // The columns its signal operation records (GK_SIG_ELEMENT), and their values at
+  // (t, q, v, a) (Nonlinear.signals); returns how many it wrote.
+  virtual int n_signals() const { return 0; }
+  virtual int signals(double t, const double *q, const double *v, const double *a,
+                      double *out, Workspace &ws) const {
+    return 0;
   }
+  // Its tangent slots active in the discrete state `bits` (Nonlinear.tangent), in order.
+  virtual void active_slots(const uint8_t *bits, std::vector<int32_t> &out) const {}
+
+  int32_t state_bits = 0;    // how many discrete-state bits it owns
+  int32_t state_off = 0;     // where they are in the state key
 };
 
-// A rank-one tangent term K_t += k u w^T, C_t += c u w^T; ``slot`` is its column in the
-// Woodbury candidate list.
-struct Slot {
-  Row u, w;
-  double k = 0.0, c = 0.0;
-};
+// The element whose record is at byte `at` (Refusal for an unknown kind).
+std::unique_ptr<Element> make_element(const Records &records, int32_t at, BuildContext &ctx);
 
-struct Element {
-  int kind = 0;
-  // rows
-  Row r[8];
-  Union un[2];
-  PitchError ep, eg;
-  MotorLaw motor;
-  double d[8] = {0};        // parameters, as build() sets them from the record
-  int32_t slot[2] = {-1, -1};
-  // gyroscopic CSR
-  const int32_t *g_ptr = nullptr, *g_col = nullptr;
-  const double *g_val = nullptr;
-  const int32_t *speed = nullptr;
-  int32_t n_speed = 0;
-  const double *g_dense = nullptr;   // exact mode
-  bool has_a = false;
-  int32_t state_bits = 0;   // how many discrete-state bits it owns
-  int32_t state_off = 0;    // where they are in the state key
-};
-
-struct SigOp {
-  int kind = 0;
-  int32_t i[5] = {0};
-  double d[8] = {0};        // parameters, as build() sets them from the record
-  Row r[3];
+// A bearing's law (rotor/elements.py Bearing.axial_force) and its four signals: the forces
+// on the seat [N] (axial, radial 2, radial 3) and the axial relative displacement [m].
+struct BearingLaw {
+  bool has_knee = false;
+  double k1 = 0.0, k2 = 0.0, a = 0.0, c_a = 0.0, k_r = 0.0, c_r = 0.0;
+  template <class Record>
+  static BearingLaw of(const Record &rec) {     // GK_BEARING_LAW_FIELDS
+    BearingLaw b;
+    b.has_knee = rec.has_knee != 0;
+    b.k1 = rec.k1;
+    b.k2 = rec.k2;
+    b.a = rec.a;
+    b.c_a = rec.c_a;
+    b.k_r = rec.k_r;
+    b.c_r = rec.c_r;
+    return b;
+  }
+  int signals(const Row &wa, const Row &w2, const Row &w3, const double *q, const double *v,
+              double *out) const;
 };
 
 }  // namespace gk

@@ -21,6 +21,13 @@ extern "C" {
 
 #define GK_ABI_VERSION 7
 
+/* The library's exported functions (everything else in it is internal). */
+#if defined(__GNUC__)
+#define GK_API __attribute__((visibility("default")))
+#else
+#define GK_API
+#endif
+
 typedef struct gk_spec {
   int32_t abi_version;
   int32_t n;                     /* DOFs */
@@ -126,11 +133,11 @@ typedef struct gk_status {
   double wall_s;                 /* time spent in gk_run so far [s] */
 } gk_status;
 
-int32_t gk_abi_version(void);
+GK_API int32_t gk_abi_version(void);
 /* sha1 of the sources the library was built from (see CMakeLists.txt), or "" */
-const char *gk_source_hash(void);
-int32_t gk_spec_size(void);
-int32_t gk_status_size(void);
+GK_API const char *gk_source_hash(void);
+GK_API int32_t gk_spec_size(void);
+GK_API int32_t gk_status_size(void);
 
 /* One field of one record (gk_records.h), as this library was compiled. */
 typedef struct gk_field_info {
@@ -146,7 +153,7 @@ typedef struct gk_field_info {
 
 /* The records' description: *fields points at one entry per field of every record, the
  * records in table order and their fields in struct order. Returns the entry count. */
-int32_t gk_record_fields(const gk_field_info **fields);
+GK_API int32_t gk_record_fields(const gk_field_info **fields);
 
 /* One of the codes the records carry (GK_CONSTANTS of gk_records.h). */
 typedef struct gk_constant_info {
@@ -155,17 +162,17 @@ typedef struct gk_constant_info {
 } gk_constant_info;
 
 /* The codes: *constants points at one entry each. Returns their count. */
-int32_t gk_constants(const gk_constant_info **constants);
+GK_API int32_t gk_constants(const gk_constant_info **constants);
 
 /* Build a run from the spec (the spec's arrays must outlive the run). Returns NULL and a
  * message in err on failure. */
-void *gk_create(const gk_spec *spec, char *err, int32_t errlen);
+GK_API void *gk_create(const gk_spec *spec, char *err, int32_t errlen);
 
 /* Advance until done, failed, or wall_budget_s [s] of wall time is spent (<= 0: no
  * budget). Fills *status; returns status->state. */
-int32_t gk_run(void *run, double wall_budget_s, gk_status *status);
+GK_API int32_t gk_run(void *run, double wall_budget_s, gk_status *status);
 
-void gk_destroy(void *run);
+GK_API void gk_destroy(void *run);
 
 #ifdef __cplusplus
 }

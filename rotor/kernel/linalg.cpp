@@ -1,226 +1,242 @@
-// GEARS kernel: the factorizations of K_eff (dense LU, Woodbury on the envelope LU) and the linear terms (see run.h).
+// GEARS kernel: linear algebra (linalg.h): the spec's rows, the union of an element's
+// rows, M, C, K in one CSR pass, the envelope LU, the small LU.
 
-#include "run.h"
+#include "linalg.h"
 
 #include <algorithm>
+#include <climits>
 #include <cmath>
-#include <cstring>
+#include <string>
+#include <utility>
 
 namespace gk {
 
-// ---------------------------------------------------------------------- factors
-std::string Run::make_key(double dt) const {
-  std::string key(sizeof(double) + bits.size(), '\0');
-  std::memcpy(&key[0], &dt, sizeof(double));
-  if (!bits.empty()) std::memcpy(&key[sizeof(double)], bits.data(), bits.size());
-  return key;
+void RowTable::init(const gk_spec &sp) {
+  sp_ = &sp;
+  runs_.assign(sp.n_rows, {});
 }
 
-// The active tangent slots of the current state, in the Python tangent order.
-void Run::active_slots(std::vector<int32_t> &out) const {
-  out.clear();
-  for (const Element &e : nl) {
-    if (e.kind == GK_BILINEAR && bits[e.state_off]) out.push_back(e.slot[0]);
-    if (e.kind == GK_GEAR)
-      for (int i = 0; i < 2; ++i)
-        if (bits[e.state_off + i]) out.push_back(e.slot[i]);
-  }
-}
-
-void Run::dense_factor(Factor &f, double dt) {
-  const double cC = sp.gamma / (sp.beta * dt);
-  const double cM = 1.0 / (sp.beta * dt * dt);
-  f.dense = true;
-  f.lu.assign((size_t)n * n, 0.0);
-  double *A = f.lu.data();   // column-major: A[i + j n]
-  for (int i = 0; i < n; ++i)
-    for (int32_t p = CK.ptr[i]; p < CK.ptr[i + 1]; ++p)
-      A[i + (size_t)CK.col[p] * n] = sp.k_val[p] + cC * sp.c_val[p];
-  for (int i = 0; i < n; ++i)
-    for (int32_t p = M.ptr[i]; p < M.ptr[i + 1]; ++p)
-      A[i + (size_t)M.col[p] * n] += cM * sp.m_val[p];
-  std::vector<int32_t> act;
-  active_slots(act);
-  for (int32_t j : act) {
-    const Slot &s = slots[j];
-    double a = s.k + cC * s.c;
-    for (int32_t p = 0; p < s.u.n; ++p)
-      for (int32_t q = 0; q < s.w.n; ++q)
-        A[s.u.idx[p] + (size_t)s.w.idx[q] * n] += a * (s.u.val[p] * s.w.val[q]);
-  }
-  f.ipiv.assign(n, 0);
-  int info = 0, nn = n;
-  dgetrf_(&nn, &nn, A, &nn, f.ipiv.data(), &info);
-  // A singular K_eff (info > 0) still gives factors, as scipy's lu_factor does (it only
-  // warns); the solve then yields non-finite corrections and the step fails.
-}
-
-DtContext *Run::context(double dt) {
-  for (auto &c : contexts)
-    if (c->dt == dt) return c.get();
-  auto c = std::make_unique<DtContext>();
-  c->dt = dt;
-  c->cC = sp.gamma / (sp.beta * dt);
-  c->cM = 1.0 / (sp.beta * dt * dt);
-  c->env = base_pattern;
-  c->perm = sp.b_perm;
-  c->work.assign(n, 0.0);
-  c->ok = c->env.factor(B.ptr, B.col, sp.bk_val, sp.bc_val, sp.bm_val, c->cC, c->cM);
-  if (c->ok) {
-    size_t r = slots.size();
-    c->Z.assign(r, Vec(n, 0.0));
-    for (size_t j = 0; j < r; ++j) {
-      const Row &u = slots[j].u;
-      for (int32_t p = 0; p < u.n; ++p) c->Z[j][u.idx[p]] += u.val[p];
-      c->solve(c->Z[j].data());
+Row RowTable::row(int32_t r) {
+  const gk_spec &sp = *sp_;
+  if (r < 0 || r >= sp.n_rows)
+    throw Refusal("a row index outside the rows: " + std::to_string(r));
+  Row x;
+  x.idx = sp.row_idx + sp.row_ptr[r];
+  x.val = sp.row_val + sp.row_ptr[r];
+  x.n = sp.row_ptr[r + 1] - sp.row_ptr[r];
+  std::vector<int32_t> &runs = runs_[r];
+  if (runs.empty()) {
+    for (int32_t k = 0; k < x.n;) {
+      int32_t e = k + 1;
+      while (e < x.n && x.idx[e] == x.idx[e - 1] + 1) ++e;
+      if (e - k >= 8) { runs.push_back(k); runs.push_back(e); }
+      k = e;
     }
-    c->G.assign(r * r, 0.0);
-    for (size_t i = 0; i < r; ++i)
-      for (size_t j = 0; j < r; ++j) c->G[i * r + j] = slots[i].w.dot(c->Z[j].data());
+    if (runs.empty()) runs.push_back(-1);   // computed: none
   }
-  contexts.push_back(std::move(c));
-  return contexts.back().get();
-}
-
-bool Run::woodbury_factor(Factor &f, double dt) {
-  DtContext *c = context(dt);
-  if (!c->ok) return false;
-  f.dense = false;
-  f.ctx = c;
-  std::vector<int32_t> act;
-  active_slots(act);
-  f.cols.clear();
-  for (int32_t j = 0; j < n_perm; ++j)
-    if (slots[j].k + c->cC * slots[j].c != 0.0) f.cols.push_back(j);
-  for (int32_t j : act)
-    if (slots[j].k + c->cC * slots[j].c != 0.0) f.cols.push_back(j);
-  const int m = (int)f.cols.size();
-  const size_t r = slots.size();
-  Vec cap((size_t)m * m, 0.0);
-  for (int a = 0; a < m; ++a) {
-    for (int b = 0; b < m; ++b) cap[a * m + b] = c->G[f.cols[a] * r + f.cols[b]];
-    const Slot &s = slots[f.cols[a]];
-    cap[a * m + a] += 1.0 / (s.k + c->cC * s.c);
+  if (runs[0] >= 0) {
+    x.runs = runs.data();
+    x.n_runs = (int32_t)runs.size() / 2;
   }
-  if (m > 0 && !f.cap.factor(m, cap)) return false;
-  f.cap.m = m;
-  // Q = Z_J Cap^-1, so that a solve is x = y - Q (W_J^T y) with y = A^-1 b
-  f.Q.assign(m, Vec(n, 0.0));
-  Vec e(m);
-  for (int b = 0; b < m; ++b) {
-    std::fill(e.begin(), e.end(), 0.0);
-    e[b] = 1.0;
-    f.cap.solve(e.data());                  // e = Cap^-1 e_b, column b of Cap^-1
-    for (int a = 0; a < m; ++a) {           // Q[:, b] += Z_a Cap^-1[a, b]
-      const double w = e[a];
-      if (w == 0.0) continue;
-      const double *z = c->Z[f.cols[a]].data();
-      double *qb = f.Q[b].data();
-      for (int i = 0; i < n; ++i) qb[i] += z[i] * w;
-    }
-  }
-  return verify(f, dt);
-}
-
-// Check a factorization on a test vector: |K_eff x - b| <= 1e-11 |K_eff| |x| row-wise.
-bool Run::verify(Factor &f, double dt) {
-  const double cC = sp.gamma / (sp.beta * dt);
-  const double cM = 1.0 / (sp.beta * dt * dt);
-  Vec b(n), x(n), y(n, 0.0), ya(n, 0.0);
-  for (int i = 0; i < n; ++i) b[i] = std::sin(1.0 + 0.7 * i) + 0.1;
-  x = b;
-  solve(f, x.data());
-  for (int i = 0; i < n; ++i) {
-    for (int32_t p = CK.ptr[i]; p < CK.ptr[i + 1]; ++p) {
-      double a = sp.k_val[p] + cC * sp.c_val[p];
-      y[i] += a * x[CK.col[p]];
-      ya[i] += std::fabs(a * x[CK.col[p]]);
-    }
-    for (int32_t p = M.ptr[i]; p < M.ptr[i + 1]; ++p) {
-      y[i] += cM * sp.m_val[p] * x[M.col[p]];
-      ya[i] += std::fabs(cM * sp.m_val[p] * x[M.col[p]]);
-    }
-  }
-  std::vector<int32_t> act;
-  active_slots(act);
-  for (int32_t j : act) {
-    const Slot &s = slots[j];
-    double a = (s.k + cC * s.c) * s.w.dot(x.data());
-    for (int32_t p = 0; p < s.u.n; ++p) {
-      y[s.u.idx[p]] += a * s.u.val[p];
-      ya[s.u.idx[p]] += std::fabs(a * s.u.val[p]);
-    }
-  }
-  double worst = 0.0, big = 0.0;
-  for (int i = 0; i < n; ++i) {
-    if (!std::isfinite(y[i])) return false;
-    worst = std::max(worst, std::fabs(y[i] - b[i]));
-    big = std::max(big, ya[i]);
-  }
-  return worst <= 1e-11 * big;
-}
-
-Factor *Run::factor(double dt) {
-  std::string key = make_key(dt);
-  if (last_factor && key == last_key) return last_factor;
-  auto it = factors.find(key);
-  if (it == factors.end()) {
-    if ((int32_t)factors.size() > sp.cache_limit) {
-      factors.clear();
-      contexts.clear();
-    }
-    auto f = std::make_unique<Factor>();
-    bool done = false;
-    if (use_woodbury) {
-      done = woodbury_factor(*f, dt);
-      if (!done) ++dense_fallbacks;
-    }
-    if (!done) dense_factor(*f, dt);
-    ++factorizations;
-    it = factors.emplace(key, std::move(f)).first;
-  }
-  last_key = key;
-  last_factor = it->second.get();
-  return last_factor;
-}
-
-void Run::solve(const Factor &f, double *x) {
-  if (f.dense) {
-    int info = 0, nn = n, one = 1;
-    dgetrs_("N", &nn, &one, f.lu.data(), &nn, f.ipiv.data(), x, &nn, &info, 1);
-    return;
-  }
-  const DtContext *c = f.ctx;
-  c->solve(x);
-  const int m = f.cap.m;
-  if (m == 0) return;
-  double g[256];
-  std::vector<double> gbig;
-  double *gp = g;
-  if (m > 256) { gbig.resize(m); gp = gbig.data(); }
-  for (int a = 0; a < m; ++a) gp[a] = slots[f.cols[a]].w.dot(x);
-  for (int b = 0; b < m; ++b) {
-    const double *qb = f.Q[b].data();
-    const double tb = gp[b];
-    for (int i = 0; i < n; ++i) x[i] -= qb[i] * tb;
-  }
-}
-
-// M a, C v, K q: M on its own pattern; C, K on the residual pattern, which is either the
-// whole matrices or (solver 1) the base without the housed bearings, whose rank-one
-// terms are added after (the housing's block is dense only through them).
-void Run::linear_terms(const double *a, const double *v, const double *q, double *Ma, double *Cv,
-                       double *Kq) {
   if (sp.exact) {
-    blas_mv(n, sp.dense_m, a, Ma);
-    blas_mv(n, sp.dense_c, v, Cv);
-    blas_mv(n, sp.dense_k, q, Kq);
+    x.dense = sp.dense_rows + (size_t)r * sp.n;
+    x.n_dense = sp.n;
+  }
+  return x;
+}
+
+void Union::build(const std::vector<Row> &rows) {
+  std::vector<int32_t> all;
+  for (const Row &r : rows)
+    for (int32_t k = 0; k < r.n; ++k) all.push_back(r.idx[k]);
+  std::sort(all.begin(), all.end());
+  all.erase(std::unique(all.begin(), all.end()), all.end());
+  idx = all;
+  cols.assign(rows.size(), Vec(idx.size(), 0.0));
+  for (size_t j = 0; j < rows.size(); ++j)
+    for (int32_t k = 0; k < rows[j].n; ++k) {
+      size_t p = std::lower_bound(idx.begin(), idx.end(), rows[j].idx[k]) - idx.begin();
+      cols[j][p] += rows[j].val[k];
+    }
+}
+
+void Csr3::build(int n_, const int32_t *mp, const int32_t *mc, const double *mv,
+                 const int32_t *rp, const int32_t *rc, const double *cv, const double *kv) {
+  n = n_;
+  ptr.assign(1, 0);
+  runs_ptr.assign(1, 0);
+  col.clear(); m.clear(); c.clear(); k.clear(); runs.clear();
+  for (int i = 0; i < n; ++i) {
+    int32_t a = mp[i], b = rp[i];
+    while (a < mp[i + 1] || b < rp[i + 1]) {
+      int32_t ja = a < mp[i + 1] ? mc[a] : INT32_MAX, jb = b < rp[i + 1] ? rc[b] : INT32_MAX;
+      int32_t j = std::min(ja, jb);
+      col.push_back(j);
+      m.push_back(ja == j ? mv[a++] : 0.0);
+      if (jb == j) { c.push_back(cv[b]); k.push_back(kv[b]); ++b; }
+      else { c.push_back(0.0); k.push_back(0.0); }
+    }
+    int32_t p1 = (int32_t)col.size();
+    for (int32_t p = ptr.back(); p < p1;) {
+      int32_t e = p + 1;
+      while (e < p1 && col[e] == col[e - 1] + 1) ++e;
+      if (e - p >= 8) { runs.push_back(p); runs.push_back(e); }
+      p = e;
+    }
+    ptr.push_back(p1);
+    runs_ptr.push_back((int32_t)runs.size() / 2);
+  }
+  mck.resize(col.size());
+  for (size_t p = 0; p < col.size(); ++p) mck[p] = v4d{m[p], c[p], k[p], 0.0};
+  x3.resize(n);
+}
+
+void Csr3::mul(const double *a, const double *v, const double *q, double *Ma, double *Cv,
+               double *Kq) const {
+  if (runs.empty()) {
+    // the three sums side by side in one vector register, entry by entry in order
+    for (int j = 0; j < n; ++j) x3[j] = v4d{a[j], v[j], q[j], 0.0};
+    for (int i = 0; i < n; ++i) {
+      v4d acc = {0.0, 0.0, 0.0, 0.0};
+      for (int32_t p = ptr[i]; p < ptr[i + 1]; ++p) acc += mck[p] * x3[col[p]];
+      Ma[i] = acc[0]; Cv[i] = acc[1]; Kq[i] = acc[2];
+    }
     return;
   }
-  MCK.mul(a, v, q, Ma, Cv, Kq);
-  for (int32_t j = 0; j < n_perm; ++j) {
-    const Slot &t = slots[j];
-    t.u.axpy2(t.k * t.w.dot(q), Kq, t.c * t.w.dot(v), Cv);
+  for (int i = 0; i < n; ++i) {
+    double sm = 0.0, sc = 0.0, sk = 0.0;
+    int32_t p = ptr[i];
+    for (int32_t r = runs_ptr[i]; r < runs_ptr[i + 1]; ++r) {
+      const int32_t rb = runs[2 * r], re = runs[2 * r + 1];
+      for (; p < rb; ++p) {
+        const int32_t j = col[p];
+        sm += m[p] * a[j]; sc += c[p] * v[j]; sk += k[p] * q[j];
+      }
+      const int32_t j0 = col[rb], len = re - rb;
+      const double *mm = &m[rb], *cc = &c[rb], *kk = &k[rb];
+      double tm = 0.0, tc = 0.0, tk = 0.0;
+#pragma omp simd reduction(+ : tm, tc, tk)
+      for (int32_t t = 0; t < len; ++t) {
+        tm += mm[t] * a[j0 + t]; tc += cc[t] * v[j0 + t]; tk += kk[t] * q[j0 + t];
+      }
+      sm += tm; sc += tc; sk += tk;
+      p = re;
+    }
+    for (; p < ptr[i + 1]; ++p) {
+      const int32_t j = col[p];
+      sm += m[p] * a[j]; sc += c[p] * v[j]; sk += k[p] * q[j];
+    }
+    Ma[i] = sm; Cv[i] = sc; Kq[i] = sk;
+  }
+}
+
+void Envelope::pattern(int n_, const int32_t *ptr, const int32_t *col) {
+  n = n_;
+  s.resize(n);
+  for (int i = 0; i < n; ++i) s[i] = i;
+  for (int i = 0; i < n; ++i)
+    for (int32_t p = ptr[i]; p < ptr[i + 1]; ++p) {
+      int j = col[p];
+      if (j < i) s[i] = std::min(s[i], j);
+      else if (j > i) s[j] = std::min(s[j], i);
+    }
+  off.resize(n + 1);
+  off[0] = 0;
+  for (int i = 0; i < n; ++i) off[i + 1] = off[i] + (i - s[i]);
+}
+
+// A = cK K + cC C + cM M on the base pattern; factor in place.
+bool Envelope::factor(const int32_t *ptr, const int32_t *col, const double *k, const double *c,
+                      const double *m, double cK, double cC, double cM) {
+  L.assign(off[n], 0.0);
+  U.assign(off[n], 0.0);
+  D.assign(n, 0.0);
+  for (int i = 0; i < n; ++i)
+    for (int32_t p = ptr[i]; p < ptr[i + 1]; ++p) {
+      int j = col[p];
+      double a = cK * k[p] + cC * c[p] + cM * m[p];   // cK = 1: k[p] exactly
+      if (j < i) L[off[i] + (j - s[i])] += a;
+      else if (j > i) U[off[j] + (i - s[j])] += a;
+      else D[i] += a;
+    }
+  double dmax = 0.0;
+  for (int i = 0; i < n; ++i) dmax = std::max(dmax, std::fabs(D[i]));
+  for (int i = 0; i < n; ++i) {
+    double *Li = &L[off[i]];
+    double *Ui = &U[off[i]];
+    int si = s[i];
+    for (int j = si; j < i; ++j) {
+      int sj = s[j];
+      int k0 = std::max(si, sj);
+      const double *Lj = &L[off[j]];
+      const double *Uj = &U[off[j]];
+      double sl = Li[j - si], su = Ui[j - si];
+      for (int kk = k0; kk < j; ++kk) {
+        sl -= Li[kk - si] * Uj[kk - sj];
+        su -= Lj[kk - sj] * Ui[kk - si];
+      }
+      Ui[j - si] = su;              // U[j][i]
+      Li[j - si] = sl / D[j];       // L[i][j]
+    }
+    double dd = D[i];
+    for (int kk = si; kk < i; ++kk) dd -= Li[kk - si] * Ui[kk - si];
+    if (!(std::fabs(dd) > 1e-13 * dmax)) return ok = false;
+    D[i] = dd;
+  }
+  Dinv.resize(n);
+  for (int i = 0; i < n; ++i) Dinv[i] = 1.0 / D[i];
+  return ok = true;
+}
+
+void Envelope::solve(double *x) const {
+  for (int i = 0; i < n; ++i) {
+    const double *Li = &L[off[i]];
+    int si = s[i];
+    double acc = x[i];
+    for (int kk = si; kk < i; ++kk) acc -= Li[kk - si] * x[kk];
+    x[i] = acc;
+  }
+  for (int j = n - 1; j >= 0; --j) {
+    double xj = x[j] * Dinv[j];
+    x[j] = xj;
+    const double *Uj = &U[off[j]];
+    int sj = s[j];
+    for (int kk = sj; kk < j; ++kk) x[kk] -= Uj[kk - sj] * xj;
+  }
+}
+
+bool SmallLU::factor(int m_, const Vec &A) {
+  m = m_;
+  a = A;
+  piv.resize(m);
+  for (int k = 0; k < m; ++k) {
+    int p = k;
+    double best = std::fabs(a[k * m + k]);
+    for (int i = k + 1; i < m; ++i)
+      if (std::fabs(a[i * m + k]) > best) { best = std::fabs(a[i * m + k]); p = i; }
+    piv[k] = p;
+    if (!(best > 0.0)) return false;
+    if (p != k)
+      for (int j = 0; j < m; ++j) std::swap(a[k * m + j], a[p * m + j]);
+    double inv = 1.0 / a[k * m + k];
+    for (int i = k + 1; i < m; ++i) {
+      double l = a[i * m + k] * inv;
+      a[i * m + k] = l;
+      for (int j = k + 1; j < m; ++j) a[i * m + j] -= l * a[k * m + j];
+    }
+  }
+  return true;
+}
+
+void SmallLU::solve(double *b) const {
+  for (int k = 0; k < m; ++k) {
+    if (piv[k] != k) std::swap(b[k], b[piv[k]]);
+    for (int i = k + 1; i < m; ++i) b[i] -= a[i * m + k] * b[k];
+  }
+  for (int i = m - 1; i >= 0; --i) {
+    double acc = b[i];
+    for (int j = i + 1; j < m; ++j) acc -= a[i * m + j] * b[j];
+    b[i] = acc / a[i * m + i];
   }
 }
 

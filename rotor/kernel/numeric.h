@@ -1,4 +1,6 @@
-// GEARS kernel: numpy's own arithmetic and the BLAS/LAPACK entry points (see run.h).
+// GEARS kernel: numpy's own arithmetic (the exact mode's BLAS calls, np.mean's pairwise sum,
+// Python's float modulo, np.interp), the BLAS/LAPACK entry points, and the refusal a
+// build throws (see run.h).
 #ifndef GEARS_KERNEL_NUMERIC_H
 #define GEARS_KERNEL_NUMERIC_H
 
@@ -6,6 +8,8 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 extern "C" {
@@ -25,6 +29,11 @@ constexpr double TWO_PI = 2.0 * M_PI;
 constexpr double EPS = 2.220446049250313e-16;
 
 using Vec = std::vector<double>;
+
+// A spec the kernel cannot run (gk_create reports its message).
+struct Refusal : std::runtime_error {
+  explicit Refusal(const std::string &why) : std::runtime_error(why) {}
+};
 
 // numpy's own arithmetic, for the exact mode: a 1-D @ 1-D product is BLAS ddot, a C-ordered
 // (n, n) @ (n,) product is dgemv('T') on the row-major array (what numpy's matmul calls).

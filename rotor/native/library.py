@@ -11,7 +11,8 @@ ROOT = Path(__file__).resolve().parents[2]
 # every file of rotor/kernel, in CMakeLists.txt's order (GEARS_KERNEL_SOURCES)
 SOURCES = tuple(f"rotor/kernel/{f}" for f in (
     "abi.cpp", "elements.cpp", "elements.h", "gears_kernel.h", "gk_records.h", "linalg.cpp",
-    "linalg.h", "numeric.h", "recorder.cpp", "run.h", "step.cpp"))
+    "linalg.h", "model.cpp", "model.h", "numeric.h", "recorder.cpp", "recorder.h", "run.cpp",
+    "run.h", "solver.cpp", "solver.h", "step.cpp", "step.h"))
 ABI_VERSION = 7            # GK_ABI_VERSION of gears_kernel.h
 REBUILD = "rebuild it (./gears or cmake --build build)"
 

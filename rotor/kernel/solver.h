@@ -1,0 +1,98 @@
+// GEARS kernel: the linear solver of the Newton iteration (solver.cpp), one factorization
+// of K_eff per (dt, discrete state), kept in a cache as the Python stepper keeps its LU
+// factors (rotor/integrators/newmark.py NewmarkStepper._factor).
+//
+// Solver 0 factors the whole K_eff (dense LAPACK dgetrf). Solver 1 factors a base matrix
+// once per dt (the rotor's banded part and the housing's diagonal, an envelope LU without
+// pivoting, linalg.h) and treats every bearing-to-housing coupling and every active contact
+// or knee as a rank-one term (Sherman-Morrison-Woodbury): a new discrete state costs a
+// small capacitance matrix. Every solver-1 factorization is checked against K_eff on a
+// test vector and falls back to the dense factorization if it is not accurate to
+// round-off (docs/numerics.md).
+#ifndef GEARS_KERNEL_SOLVER_H
+#define GEARS_KERNEL_SOLVER_H
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "linalg.h"
+
+namespace gk {
+
+class Model;
+
+// K_eff = cK K + cC C + cM M, plus (k cK + c cC) u w^T for each active rank-one term: the
+// coefficients a scheme gives for a (sub-)step of dt (Newmark: 1, gamma / (beta dt),
+// 1 / (beta dt^2)).
+struct Coefficients {
+  double cK = 1.0, cC = 0.0, cM = 0.0;
+};
+
+// Solver 1, per dt: the base factorization and A^-1 u of every candidate rank-one column.
+struct DtContext {
+  double dt = 0.0;
+  Coefficients co;
+  Envelope env;
+  const int32_t *perm = nullptr;   // base row k is DOF perm[k]
+  mutable Vec work;
+  bool ok = false;
+  void solve(double *x) const {    // x = A^-1 x
+    const int n = env.n;
+    for (int k = 0; k < n; ++k) work[k] = x[perm[k]];
+    env.solve(work.data());
+    for (int k = 0; k < n; ++k) x[perm[k]] = work[k];
+  }
+  std::vector<Vec> Z;        // A^-1 u_j
+  Vec G;                     // w_i . Z_j, r x r row-major
+};
+
+// One factorization of K_eff.
+struct Factor {
+  bool dense = true;
+  // dense
+  Vec lu;                    // column-major n x n
+  std::vector<int> ipiv;
+  // Woodbury
+  DtContext *ctx = nullptr;
+  std::vector<int32_t> cols; // active candidate columns
+  SmallLU cap;
+  std::vector<Vec> Q;        // Z_J Cap^-1, by columns
+};
+
+class LinearSolver {
+ public:
+  void build(const Model &model, const gk_spec &sp);
+  // The factorization of K_eff for a (sub-)step of dt with coefficients `co` in the
+  // discrete state `bits` (from the cache, or made and cached).
+  const Factor &factor(double dt, const Coefficients &co, const std::vector<uint8_t> &bits);
+  // x = K_eff^-1 x
+  void solve(const Factor &f, double *x) const;
+
+  int64_t factorizations = 0;
+  int32_t dense_fallbacks = 0;      // factorizations of solver 1 that fell back to dense
+
+ private:
+  void dense_factor(Factor &f, const Coefficients &co, const std::vector<uint8_t> &bits);
+  DtContext *context(double dt, const Coefficients &co);
+  bool woodbury_factor(Factor &f, double dt, const Coefficients &co,
+                       const std::vector<uint8_t> &bits);
+  bool verify(const Factor &f, const Coefficients &co, const std::vector<uint8_t> &bits) const;
+
+  const Model *model_ = nullptr;
+  const gk_spec *sp_ = nullptr;
+  int n_ = 0;
+  bool use_woodbury_ = false;
+  Csr B_;                           // solver 1's base pattern
+  Envelope base_pattern_;
+  std::unordered_map<std::string, std::unique_ptr<Factor>> factors_;
+  std::string last_key_;
+  const Factor *last_factor_ = nullptr;
+  std::vector<std::unique_ptr<DtContext>> contexts_;
+};
+
+}  // namespace gk
+
+#endif

@@ -1,0 +1,136 @@
+// GEARS kernel: the step (step.cpp). The Newton iteration of one (sub-)step, driven by a
+// scheme's coefficients and hooks; Newmark's average acceleration, the one scheme the
+// kernel runs; the halving of a step that fails; the energy audit.
+//
+// Transcribed from rotor/integrators/newmark.py (NewmarkStepper.step: increment form,
+// modified Newton, the relative test per DOF group with the round-off and scale floors)
+// and rotor/integrators/base.py (integrate's _advance and EnergyAudit).
+#ifndef GEARS_KERNEL_STEP_H
+#define GEARS_KERNEL_STEP_H
+
+#include <cstdint>
+#include <vector>
+
+#include "gears_kernel.h"
+#include "model.h"
+#include "solver.h"
+
+namespace gk {
+
+// The size of a residual entry's terms before they cancel (NewmarkStepper._roundoff),
+// per DOF j: |a| from (|delta_j| + acc_v |v0_j|) / acc_den + acc_a |a0_j|, |v1_j|, and
+// |q0_j| + |delta_j|. (Generalized-alpha weighs the velocity and position sizes with its
+// alpha_f as well: two more coefficients.)
+struct RoundoffSizes {
+  double acc_v = 0.0, acc_den = 1.0, acc_a = 0.0;
+};
+
+// What a time-integration scheme supplies to the Newton iteration of one (sub-)step: the
+// iteration works on the increment delta = q1 - q0 with the scheme's predictor,
+// kinematics, K_eff coefficients and round-off sizes. Generalized-alpha and Bathe's
+// backward-Euler sub-step (rotor/integrators) fit these hooks; the one thing they add is
+// a balance that weighs the old state's terms into the residual.
+class Scheme {
+ public:
+  virtual ~Scheme() = default;
+  // The increment the iteration starts from.
+  virtual void predict(const State &s0, double dt, double *delta) const = 0;
+  // q1, v1, a1 of the iterate delta.
+  virtual void kinematics(const State &s0, double dt, const double *delta, double *q1,
+                          double *v1, double *a1) const = 0;
+  virtual Coefficients matrix(double dt) const = 0;
+  virtual RoundoffSizes roundoff(double dt) const = 0;
+};
+
+// Newmark's method in the increment (NewmarkStepper.kinematics, .predict):
+//   a1 = (delta - dt v0) / (beta dt^2) - (1 / (2 beta) - 1) a0
+//   v1 = v0 + dt ((1 - gamma) a0 + gamma a1)
+// from a1 = a0; K_eff = K + gamma / (beta dt) C + M / (beta dt^2).
+class Newmark final : public Scheme {
+ public:
+  Newmark(double beta = 0.25, double gamma = 0.5) : beta_(beta), gamma_(gamma) {}
+  void predict(const State &s0, double dt, double *delta) const override;
+  void kinematics(const State &s0, double dt, const double *delta, double *q1, double *v1,
+                  double *a1) const override;
+  Coefficients matrix(double dt) const override;
+  RoundoffSizes roundoff(double dt) const override;
+
+ private:
+  double beta_, gamma_;
+};
+
+// The Newton iteration of one (sub-)step: from s0 over dt into s1, to a small unbalanced
+// force r = f_c + f_n - M a1 - C v1 - K q1, with one factorization of K_eff per (dt,
+// discrete state) (a modified Newton: the state-dependent slopes stay out of K_eff).
+class Newton {
+ public:
+  enum Outcome { CONVERGED = 0, NON_FINITE = 1, NO_CONVERGENCE = 2 };
+  void build(Model &model, LinearSolver &solver, const gk_spec &sp);
+  // CONVERGED (s1 and iters set), NON_FINITE or NO_CONVERGENCE (why_* set).
+  int solve(const Scheme &scheme, const State &s0, double dt, State &s1, int &iters);
+  int why_kind = 0;                 // the last failure: its Outcome,
+  double why_t1 = 0.0, why_dt = 0.0;   // the time it aimed at [s] and its step [s]
+
+ private:
+  void iterate(const Scheme &scheme, const State &s0, double dt);
+  bool residual(double t1, bool have_corr);
+  bool converged(bool have_corr) const;
+  void accept(double t1, State &s1);
+  double roundoff(int i) const;
+  bool above_roundoff(int gi, double level) const;
+
+  Model *m_ = nullptr;
+  LinearSolver *solver_ = nullptr;
+  const gk_spec *sp_ = nullptr;
+  int n_ = 0;
+  std::vector<uint8_t> bits_;       // the discrete state of the iterate
+  std::vector<double> floors_;      // each group's force level seen so far, times 1e-6
+  Vec delta_, corr_, q1_, v1_, a1_, fc_, fn_, r_, Ma_, Cv_, Kq_;
+  Vec ro_, acc_, qs_, absv_, tmp_, tmp2_;                 // exact mode's round-off sizes
+  std::vector<double> g_res_, g_scale_, g_corr_, g_delta_;   // per group, this iterate
+  const State *s0_ = nullptr;       // the step the round-off sizes refer to
+  RoundoffSizes sizes_;
+};
+
+// Why a step failed even after its halvings (gk_status's fail_* and why_* of kind 1).
+struct StepFailure {
+  double t = 0.0, dt = 0.0;          // the failing sub-step's start and size [s]
+  int depth = 0;                     // its halvings
+  int why_kind = 0;                  // Newton's outcome there
+  double why_t1 = 0.0, why_dt = 0.0;
+};
+
+// One nominal step, or two half steps (recursively) when it fails (integrate's _advance).
+class Stepper {
+ public:
+  void build(Model &model, LinearSolver &solver, const gk_spec &sp);
+  // From s over dt into out; false (and `failure`) when even the halvings fail.
+  bool advance(const State &s, double dt, int halvings_left, int depth, State &out,
+               int64_t &iterations, int64_t &halvings);
+  StepFailure failure;
+
+ private:
+  Newmark scheme_;
+  Newton newton_;
+  std::vector<State> pool_;          // scratch states for the halving recursion
+};
+
+// The energy balance E - E0 - W (EnergyAudit): the mechanical energy against the work of
+// the non-conservative forces, trapezoidal along the step.
+class EnergyAudit {
+ public:
+  void start(Model &model, const State &s0);
+  // Books the step s0 -> s1; returns E of s1 [J].
+  double update(const State &s0, const State &s1);
+  // EnergyAudit.gain's budget: |E0| + the positive work put in [J].
+  double budget() const;
+  double E0 = 0.0, W = 0.0, W_in = 0.0, E_max = 0.0, residual = 0.0, residual_max = 0.0;
+
+ private:
+  Model *m_ = nullptr;
+  Vec g_, dq_;                       // exact mode's scratch
+};
+
+}  // namespace gk
+
+#endif
