@@ -37,61 +37,76 @@ def _ptr(a):
     return a.ctypes.data if a is not None else None
 
 
+# The spec's pointer fields that point at the plan's arrays of the same names (absent:
+# NULL, such as the Woodbury solver's base when the dense solver runs).
+_PLAN_ARRAYS = ("m_ptr", "m_col", "m_val", "ck_ptr", "ck_col", "c_val", "k_val", "rs_ptr",
+                "rs_col", "rsc_val", "rsk_val", "group", "row_ptr", "row_idx", "row_val",
+                "ipool", "dpool", "records", "nl_at", "sig_at", "b_perm", "b_ptr", "b_col",
+                "bk_val", "bc_val", "bm_val", "perm_i", "perm_d", "dense_m", "dense_c",
+                "dense_k", "dense_am", "dense_ac", "dense_ak", "dense_rows")
+
+
+@dataclass
+class _Output:
+    """The buffers the kernel records into: each signal's samples in one contiguous row
+    of ``signals``, the states' times and q."""
+
+    signals: np.ndarray
+    state_t: np.ndarray
+    state_q: np.ndarray
+    sig_cap: int
+    state_cap: int
+
+
 def _run(plan, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0, t0,
          progress, progress_every_s):
     lib = load()
     model = plan.model
-    n = model.n
     if q0 is None or v0 is None:
         q0, v0 = model.initial_state()
     s0 = initial_state(model, t0, q0, v0)
+    # integrate's grid: n_steps of dt from t0, then one of last_h to t_end if it is not a
+    # round-off remainder
     n_steps = int(math.floor((t_end - t0) / dt * (1 + 1e-12)))
     last_h = t_end - (t0 + n_steps * dt)
     last_h = last_h if last_h > 1e-9 * dt else 0.0
     n_calls = n_steps + (1 if last_h > 0 else 0) + 1
-    span = t_end - t0
-    sig_cap = _capacity(n_calls, span, sample_interval, t_end)
-    state_cap = _capacity(n_calls, span, state_interval, t_end) if state_interval > 0 else 0
-    n_sig = len(plan.names)
-    sig_out = np.zeros((n_sig, sig_cap))      # one contiguous row per signal
-    state_t = np.zeros(max(state_cap, 1))
-    state_q = np.zeros((max(state_cap, 1), n))
-    A = plan.arrays
+    out = _output(len(plan.names), model.n, n_calls, t_end - t0, sample_interval,
+                  state_interval, t_end)
     init = {k: np.ascontiguousarray(x, float) for k, x in
             (("q0", s0.q), ("v0", s0.v), ("a0", s0.a), ("fn0", s0.f_n))}
-    spec = GkSpec(abi_version=ABI_VERSION, n=n,
-                  m_ptr=_ptr(A["m_ptr"]), m_col=_ptr(A["m_col"]), m_val=_ptr(A["m_val"]),
-                  ck_ptr=_ptr(A["ck_ptr"]), ck_col=_ptr(A["ck_col"]),
-                  c_val=_ptr(A["c_val"]), k_val=_ptr(A["k_val"]),
-                  rs_ptr=_ptr(A["rs_ptr"]), rs_col=_ptr(A["rs_col"]),
-                  rsc_val=_ptr(A["rsc_val"]), rsk_val=_ptr(A["rsk_val"]),
-                  n_groups=int(A["group"].max()) + 1, group=_ptr(A["group"]),
-                  n_rows=len(A["row_ptr"]) - 1, row_ptr=_ptr(A["row_ptr"]),
-                  row_idx=_ptr(A["row_idx"]), row_val=_ptr(A["row_val"]),
-                  ipool=_ptr(A["ipool"]), dpool=_ptr(A["dpool"]),
-                  records=_ptr(A["records"]), records_size=A["records"].size,
-                  n_nl=plan.n_nl, nl_at=_ptr(A["nl_at"]),
-                  n_sig_ops=plan.n_sig_ops, sig_at=_ptr(A["sig_at"]),
-                  n_signals=n_sig, beta=plan.beta, gamma=plan.gamma, rtol=plan.rtol,
-                  max_iterations=plan.max_iterations, max_halvings=int(max_halvings),
-                  energy_gain_limit=float(ENERGY_GAIN_LIMIT),
+    spec = GkSpec(abi_version=ABI_VERSION, n=model.n,
+                  n_groups=int(plan.arrays["group"].max()) + 1,
+                  n_rows=len(plan.arrays["row_ptr"]) - 1,
+                  records_size=plan.arrays["records"].size, n_nl=plan.n_nl,
+                  n_sig_ops=plan.n_sig_ops, n_signals=len(plan.names), beta=plan.beta,
+                  gamma=plan.gamma, rtol=plan.rtol, max_iterations=plan.max_iterations,
+                  max_halvings=int(max_halvings), energy_gain_limit=float(ENERGY_GAIN_LIMIT),
                   t0=float(t0), dt=float(dt), t_end=float(t_end), last_h=float(last_h),
-                  n_steps=n_steps, q0=_ptr(init["q0"]), v0=_ptr(init["v0"]),
-                  a0=_ptr(init["a0"]), fn0=_ptr(init["fn0"]),
-                  sample_interval=float(sample_interval), state_interval=float(state_interval),
-                  sig_cap=sig_cap, state_cap=state_cap, sig_out=_ptr(sig_out),
-                  state_t_out=_ptr(state_t), state_q_out=_ptr(state_q),
-                  solver=1 if plan.solver == "woodbury" else 0,
-                  b_perm=_ptr(A.get("b_perm")),
-                  b_ptr=_ptr(A.get("b_ptr")), b_col=_ptr(A.get("b_col")),
-                  bk_val=_ptr(A.get("bk_val")), bc_val=_ptr(A.get("bc_val")),
-                  bm_val=_ptr(A.get("bm_val")), n_perm=plan.n_perm,
-                  perm_i=_ptr(A.get("perm_i")), perm_d=_ptr(A.get("perm_d")),
+                  n_steps=n_steps, sample_interval=float(sample_interval),
+                  state_interval=float(state_interval), sig_cap=out.sig_cap,
+                  state_cap=out.state_cap, sig_out=_ptr(out.signals),
+                  state_t_out=_ptr(out.state_t), state_q_out=_ptr(out.state_q),
+                  solver=1 if plan.solver == "woodbury" else 0, n_perm=plan.n_perm,
                   cache_limit=256, exact=int(plan.solver == "exact"),
-                  dense_m=_ptr(A.get("dense_m")), dense_c=_ptr(A.get("dense_c")),
-                  dense_k=_ptr(A.get("dense_k")), dense_am=_ptr(A.get("dense_am")),
-                  dense_ac=_ptr(A.get("dense_ac")), dense_ak=_ptr(A.get("dense_ak")),
-                  dense_rows=_ptr(A.get("dense_rows")))
+                  **{k: _ptr(a) for k, a in init.items()})
+    for name in _PLAN_ARRAYS:
+        setattr(spec, name, _ptr(plan.arrays.get(name)))
+    status, stats = _drive(lib, spec, progress, progress_every_s)
+    return _result(plan, status, stats, out)
+
+
+def _output(n_signals: int, n: int, n_calls: int, span: float, sample_interval: float,
+            state_interval: float, t_end: float) -> _Output:
+    sig_cap = _capacity(n_calls, span, sample_interval, t_end)
+    state_cap = _capacity(n_calls, span, state_interval, t_end) if state_interval > 0 else 0
+    return _Output(np.zeros((n_signals, sig_cap)), np.zeros(max(state_cap, 1)),
+                   np.zeros((max(state_cap, 1), n)), sig_cap, state_cap)
+
+
+def _drive(lib, spec: GkSpec, progress, progress_every_s: float):
+    """Create the kernel's run and advance it in wall-time budgets, reporting progress
+    between them; (the last status, the statistics)."""
     err = ctypes.create_string_buffer(512)
     handle = lib.gk_create(ctypes.byref(spec), err, len(err))
     if not handle:
@@ -115,11 +130,17 @@ def _run(plan, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0,
         lib.gk_destroy(handle)
     if status.state == 3:
         raise RuntimeError("the native kernel failed internally")
+    return status, stats
+
+
+def _result(plan, status: GkStatus, stats: RunStats, out: _Output):
+    """(the Recording, the statistics), or the IntegrationError of a run that stopped with
+    both attached."""
     ns, nq = int(status.n_samples), int(status.n_states)
     # Views of the kernel's buffers (no copies: the recording is the only memory a long run
     # grows by).
-    columns = {name: sig_out[j, :ns] for j, name in enumerate(plan.names)}
-    states = {} if nq == 0 else {"time_s": state_t[:nq], "q": state_q[:nq]}
+    columns = {name: out.signals[j, :ns] for j, name in enumerate(plan.names)}
+    states = {} if nq == 0 else {"time_s": out.state_t[:nq], "q": out.state_q[:nq]}
     recording = Recording(columns, states)
     stats.extra["native_linear_solver"] = plan.solver
     if status.dense_fallbacks:
