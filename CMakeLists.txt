@@ -1,7 +1,7 @@
 # GEARS: build of the compiled parts and registration of the test suite with CTest.
 #
 # The compiled part is the native time-stepping kernel (rotor/kernel): a shared library,
-# build/libgears_kernel.so, that rotor/native.py loads with ctypes. The ./gears bootstrap
+# build/libgears_kernel.so, that rotor/native loads with ctypes. The ./gears bootstrap
 # runs `cmake -S . -B build && cmake --build build` whenever this file or anything under
 # rotor/kernel changes; without a compiler the Python engine still works.
 cmake_minimum_required(VERSION 3.18)
@@ -14,8 +14,8 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
-# Every file of rotor/kernel, in this order (rotor/native.py's SOURCES is the same list: the
-# source hash below covers them all).
+# Every file of rotor/kernel, in this order (rotor/native/library.py's SOURCES is the same
+# list, tests/test_native_records.py checks it: the source hash below covers them all).
 set(GEARS_KERNEL_SOURCES
   rotor/kernel/abi.cpp
   rotor/kernel/elements.cpp
@@ -37,7 +37,7 @@ set(GEARS_KERNEL_SOURCES
   rotor/kernel/step.h)
 add_library(gears_kernel SHARED ${GEARS_KERNEL_SOURCES})   # (CMake compiles the .cpp files)
 
-# The library carries a hash of its sources, so that rotor/native.py refuses a stale build
+# The library carries a hash of its sources, so that rotor/native refuses a stale build
 # (sha1 of the concatenated sha1 hex digests of the sources, in this order). A source
 # change re-runs this configure step, which renews the hash.
 set(GEARS_SOURCE_HASHES "")

@@ -12,8 +12,8 @@
 
 namespace gk {
 
-// A sparse row w: the products w . x and the updates y += a w of the force laws, the
-// signals and the rank-one terms.
+// A sparse row w: the products w . x of the force laws, the signals and the rank-one
+// terms, and the updates y += a w of the housed bearings' terms.
 struct Row {
   const int32_t *idx = nullptr;
   const double *val = nullptr;
@@ -47,9 +47,6 @@ struct Row {
     }
     for (; k < n; ++k) s += val[k] * x[idx[k]];
     return s;
-  }
-  void axpy(double a, double *y) const {   // y += a * row
-    for (int32_t k = 0; k < n; ++k) y[idx[k]] += a * val[k];
   }
   // y1 += a * row, y2 += b * row
   void axpy2(double a, double *y1, double b, double *y2) const {

@@ -17,7 +17,11 @@ the element or scheme, so that the caller falls back to Python and says why):
 - nonlinear elements: gear impact (pitch errors none / paper / sinusoid / table, the
   no-pull clamp), bilinear axial bearings, quadratic losses, the motor (linear or table
   law, pulsation, switch-on time), the motor's reaction on the housing, disk unbalance,
-  gyroscopic terms; linear bearings, disks, linear losses and the housing are in M, C, K;
+  gyroscopic terms; linear bearings, disks, linear losses and the housing are in M, C, K.
+  Each such element class declares its own kernel record (``kernel_record``, or
+  ``kernel_signals`` for one that only reports; rotor/elements.py ``Nonlinear``), one of
+  the records of rotor/kernel/gk_records.h; an element whose class declares none is
+  refused by name;
 - recording: exactly the Recorder's signals (same names, same order) every
   ``sample_interval`` [s] and the whole q every ``state_interval`` [s], into preallocated
   arrays.
@@ -38,6 +42,13 @@ round-off; where the reference's convergence test is decided by round-off (a res
 entry at its round-off floor decides the correction test), it may take one iteration more
 or less at that step, as the Python engine itself does with its matrices in another
 memory order (tests/test_native.py).
+
+The package: ``library`` (where the library is, its C structs, the checks at load: ABI
+version, struct sizes, source hash, the records' layout), ``records`` (the mirror of
+gk_records.h and the :class:`~rotor.native.records.KernelRecords` builder the elements
+fill), ``plan`` (:func:`prepare` and :class:`Plan`: the matrices, the records, the signals,
+the Woodbury split), ``run`` (the run in the kernel, its :class:`Recording` and
+statistics).
 """
 from __future__ import annotations
 
