@@ -25,7 +25,9 @@ struct Row {
   // exact mode: the whole row (length n_dense) and BLAS ddot, as numpy's ``w @ x``
   const double *dense = nullptr;
   int32_t n_dense = 0;
-  double dot(const double *x) const {
+  // Inlined wherever it is called: the force laws and the housed bearings' terms call it
+  // a few times per DOF and iteration, and a call costs as much as a short row's sum.
+  __attribute__((always_inline)) double dot(const double *x) const {
     if (dense) return blas_dot(n_dense, dense, x);
     if (n_runs == 0) {
       double s = 0.0;
