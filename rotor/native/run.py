@@ -1,0 +1,192 @@
+"""The run: a plan handed to the kernel, its recording and its statistics (see
+rotor/native/__init__.py)."""
+from __future__ import annotations
+
+import ctypes
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..integrators.base import ENERGY_GAIN_LIMIT, IntegrationError, RunStats, initial_state
+from .library import ABI_VERSION, GkSpec, GkStatus, NativeUnsupported, load
+
+
+@dataclass
+class Recording:
+    """What the kernel recorded: ``columns`` (signal name -> 1D array, as the Recorder's)
+    and ``states`` ({"time_s", "q"} every state interval, or empty)."""
+
+    columns: dict
+    states: dict
+
+
+def _capacity(n_calls: int, span: float, interval: float, t_end: float) -> int:
+    """Most samples a run of n_calls recorder calls can take at ``interval`` [s]: samples
+    are at least interval - 1e-12 max(1, t) apart (coupling.results._due)."""
+    if interval <= 0.0:
+        return n_calls
+    gap = interval - 1e-12 * max(1.0, abs(t_end))
+    if gap <= 0.0:
+        return n_calls
+    return int(min(n_calls, math.floor(span / gap) + 2))
+
+
+def _ptr(a):
+    return a.ctypes.data if a is not None else None
+
+
+# The spec's pointer fields that point at the plan's arrays of the same names (absent:
+# NULL, such as the Woodbury solver's base when the dense solver runs).
+_PLAN_ARRAYS = ("m_ptr", "m_col", "m_val", "ck_ptr", "ck_col", "c_val", "k_val", "rs_ptr",
+                "rs_col", "rsc_val", "rsk_val", "group", "row_ptr", "row_idx", "row_val",
+                "ipool", "dpool", "records", "nl_at", "sig_at", "b_perm", "b_ptr", "b_col",
+                "bk_val", "bc_val", "bm_val", "perm_i", "perm_d", "dense_m", "dense_c",
+                "dense_k", "dense_am", "dense_ac", "dense_ak", "dense_rows")
+
+
+@dataclass
+class _Output:
+    """The buffers the kernel records into: each signal's samples in one contiguous row
+    of ``signals``, the states' times and q."""
+
+    signals: np.ndarray
+    state_t: np.ndarray
+    state_q: np.ndarray
+    sig_cap: int
+    state_cap: int
+
+
+def _run(plan, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0, t0,
+         progress, progress_every_s):
+    lib = load()
+    model = plan.model
+    if q0 is None or v0 is None:
+        q0, v0 = model.initial_state()
+    s0 = initial_state(model, t0, q0, v0)
+    # integrate's grid: n_steps of dt from t0, then one of last_h to t_end if it is not a
+    # round-off remainder
+    n_steps = int(math.floor((t_end - t0) / dt * (1 + 1e-12)))
+    last_h = t_end - (t0 + n_steps * dt)
+    last_h = last_h if last_h > 1e-9 * dt else 0.0
+    n_calls = n_steps + (1 if last_h > 0 else 0) + 1
+    out = _output(len(plan.names), model.n, n_calls, t_end - t0, sample_interval,
+                  state_interval, t_end)
+    init = {k: np.ascontiguousarray(x, float) for k, x in
+            (("q0", s0.q), ("v0", s0.v), ("a0", s0.a), ("fn0", s0.f_n))}
+    spec = GkSpec(abi_version=ABI_VERSION, n=model.n,
+                  n_groups=int(plan.arrays["group"].max()) + 1,
+                  n_rows=len(plan.arrays["row_ptr"]) - 1,
+                  records_size=plan.arrays["records"].size, n_nl=plan.n_nl,
+                  n_sig_ops=plan.n_sig_ops, n_signals=len(plan.names), beta=plan.beta,
+                  gamma=plan.gamma, rtol=plan.rtol, max_iterations=plan.max_iterations,
+                  max_halvings=int(max_halvings), energy_gain_limit=float(ENERGY_GAIN_LIMIT),
+                  t0=float(t0), dt=float(dt), t_end=float(t_end), last_h=float(last_h),
+                  n_steps=n_steps, sample_interval=float(sample_interval),
+                  state_interval=float(state_interval), sig_cap=out.sig_cap,
+                  state_cap=out.state_cap, sig_out=_ptr(out.signals),
+                  state_t_out=_ptr(out.state_t), state_q_out=_ptr(out.state_q),
+                  solver=1 if plan.solver == "woodbury" else 0, n_perm=plan.n_perm,
+                  cache_limit=256, exact=int(plan.solver == "exact"),
+                  **{k: _ptr(a) for k, a in init.items()})
+    for name in _PLAN_ARRAYS:
+        setattr(spec, name, _ptr(plan.arrays.get(name)))
+    status, stats = _drive(lib, spec, progress, progress_every_s)
+    return _result(plan, status, stats, out)
+
+
+def _output(n_signals: int, n: int, n_calls: int, span: float, sample_interval: float,
+            state_interval: float, t_end: float) -> _Output:
+    sig_cap = _capacity(n_calls, span, sample_interval, t_end)
+    state_cap = _capacity(n_calls, span, state_interval, t_end) if state_interval > 0 else 0
+    return _Output(np.zeros((n_signals, sig_cap)), np.zeros(max(state_cap, 1)),
+                   np.zeros((max(state_cap, 1), n)), sig_cap, state_cap)
+
+
+def _drive(lib, spec: GkSpec, progress, progress_every_s: float):
+    """Create the kernel's run and advance it in wall-time budgets, reporting progress
+    between them; (the last status, the statistics)."""
+    err = ctypes.create_string_buffer(512)
+    handle = lib.gk_create(ctypes.byref(spec), err, len(err))
+    if not handle:
+        raise NativeUnsupported(f"the native kernel refused the model: {err.value.decode()}")
+    status = GkStatus()
+    stats = RunStats()
+    wall0 = last_report = time.perf_counter()
+    budget = max(0.05, min(progress_every_s, 0.5))
+    try:
+        while True:
+            state = lib.gk_run(handle, budget, ctypes.byref(status))
+            _fill_stats(stats, status)
+            if state != 0:
+                break
+            now = time.perf_counter()
+            if progress is not None and now - last_report > progress_every_s:
+                last_report = now
+                progress(status.t, stats)
+    finally:
+        stats.wall_time_s = time.perf_counter() - wall0
+        lib.gk_destroy(handle)
+    if status.state == 3:
+        raise RuntimeError("the native kernel failed internally")
+    return status, stats
+
+
+def _result(plan, status: GkStatus, stats: RunStats, out: _Output):
+    """(the Recording, the statistics), or the IntegrationError of a run that stopped with
+    both attached."""
+    ns, nq = int(status.n_samples), int(status.n_states)
+    # Views of the kernel's buffers (no copies: the recording is the only memory a long run
+    # grows by).
+    columns = {name: out.signals[j, :ns] for j, name in enumerate(plan.names)}
+    states = {} if nq == 0 else {"time_s": out.state_t[:nq], "q": out.state_q[:nq]}
+    recording = Recording(columns, states)
+    stats.extra["native_linear_solver"] = plan.solver
+    if status.dense_fallbacks:
+        stats.extra["native_dense_fallbacks"] = int(status.dense_fallbacks)
+    if status.state == 2:
+        exc = _failure(status, plan.max_iterations)
+        stats.status, stats.message = "failed", str(exc)
+        exc.stats = stats
+        exc.recording = recording
+        raise exc
+    return recording, stats
+
+
+def _fill_stats(stats: RunStats, st: GkStatus) -> None:
+    stats.steps = int(st.steps)
+    stats.iterations = int(st.iterations)
+    stats.halvings = int(st.halvings)
+    stats.factorizations = int(st.factorizations)
+    stats.max_iterations = int(st.max_iterations)
+    stats.energy_residual_J = float(st.energy_residual_J)
+    stats.energy_residual_max_J = float(st.energy_residual_max_J)
+    stats.energy_scale_J = float(st.energy_scale_J)
+    stats.t_end = float(st.t)
+
+
+def _failure(st: GkStatus, max_iterations: int) -> IntegrationError:
+    """The IntegrationError integrate() raises for the same failure, word for word."""
+    if st.fail_kind == 2:
+        return IntegrationError(f"non-finite state at t = {st.fail_t:.6g} s", st.fail_t)
+    if st.fail_kind == 3:
+        return IntegrationError(f"non-finite energy at t = {st.fail_t:.6g} s (an element's "
+                                "force or potential overflowed)", st.fail_t)
+    if st.fail_kind == 4:
+        return IntegrationError(
+            f"numerically unstable at t = {st.fail_t:.6g} s: the mechanical energy "
+            f"({st.fail_E:.3g} J) is {st.fail_gain:.3g} times what the initial state "
+            "and the work put in can supply; the scheme is making energy (a stiff "
+            "switch stepped over: use newmark-events or bathe, or a smaller dt)", st.fail_t)
+    if st.why_kind == 1:
+        why = f"non-finite unbalanced force at t = {st.why_t1:.9g} s"
+    else:
+        why = (f"no convergence in {max_iterations} iterations at "
+               f"t = {st.why_t1:.9g} s (dt = {st.why_dt:.3g} s)")
+    depth = st.fail_depth
+    tried = (f"even at dt = {st.fail_dt:.3g} s after {depth} halvings" if depth
+             else f"at dt = {st.fail_dt:.3g} s (halving is off)")
+    return IntegrationError(f"the step from t = {st.fail_t:.9g} s did not converge {tried}: "
+                            f"{why}", st.fail_t)
+
