@@ -28,9 +28,9 @@ import numpy as np
 import pytest
 
 import rotor
-from coupling.build import build_rotor
-from coupling.run import probes_of
-from coupling.scene import load_scene
+from coupling.scene.build import build_rotor
+from coupling.run.simulate import probes_of
+from coupling.scene.load import load_scene
 from rotor import native
 from rotor.elements import Nonlinear
 from rotor.native import library, records

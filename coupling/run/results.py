@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rotor.sampling import due
+
 UNITS = (("_rad_per_s2", "rad/s^2"), ("_rad_per_s", "rad/s"), ("_m_per_s2", "m/s^2"),
          ("_m_per_s", "m/s"), ("_Nm", "N m"), ("_N", "N"), ("_m", "m"), ("_rad", "rad"),
          ("_s", "s"), ("_J", "J"))
@@ -79,12 +81,6 @@ def layout_description(layout) -> dict:
     return {"dof_names": list(layout.names), "shafts": shafts}
 
 
-def _due(t: float, next_t: float) -> bool:
-    """Whether a sample is due at t when the next one was planned at next_t [s]: within a
-    round-off tolerance, so that a grid of steps that lands on next_t samples there."""
-    return t >= next_t - 1e-12 * max(1.0, t)
-
-
 class Recorder:
     """The integrator's output callback: samples the model's signals and, for the ParaView
     export, its whole displacement vector.
@@ -110,11 +106,11 @@ class Recorder:
         self._state_q: list[np.ndarray] = []
 
     def __call__(self, s, info):
-        if self.state_interval > 0.0 and _due(s.t, self._next_state):
+        if self.state_interval > 0.0 and due(s.t, self._next_state):
             self._next_state = s.t + self.state_interval
             self._state_t.append(s.t)
             self._state_q.append(np.array(s.q, float))
-        if self.interval > 0.0 and not _due(s.t, self._next):
+        if self.interval > 0.0 and not due(s.t, self._next):
             return
         self._next = s.t + self.interval
         row = {"time_s": s.t}

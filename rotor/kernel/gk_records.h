@@ -137,7 +137,7 @@
   R(7, GEAR, gear, GK_GEAR_FIELDS)
 
 /* --------------------------------------------------------------- the signal operations */
-/* Each writes one or more recorded columns, in the Recorder's order (coupling/results.py). */
+/* Each writes one or more recorded columns, in the Recorder's order (coupling/run/results.py). */
 
 #define GK_NO_FIELDS(F)
 

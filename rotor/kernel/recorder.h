@@ -1,4 +1,4 @@
-// GEARS kernel: the recorder (recorder.cpp), coupling/results.py's Recorder: the signals
+// GEARS kernel: the recorder (recorder.cpp), coupling/run/results.py's Recorder: the signals
 // every sample_interval [s] and the whole q every state_interval [s], into the spec's
 // preallocated buffers. Each signal operation is a record of gk_records.h.
 #ifndef GEARS_KERNEL_RECORDER_H

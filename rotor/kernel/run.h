@@ -12,7 +12,7 @@
 //   rotor/elements.py, rotor/gear.py, coupling/modal_housing.py: the force laws
 //                                (elements.cpp), each built from its record (gk_records.h)
 //   rotor/model.py               RotorModel: forces, potential, energy (model.cpp)
-//   coupling/results.py          Recorder: samples every sample_interval, states every
+//   coupling/run/results.py          Recorder: samples every sample_interval, states every
 //                                state_interval (recorder.cpp)
 // Matrix-vector products are sparse (CSR) and sum in another order than numpy's dense
 // BLAS, so the two engines agree to round-off, not bit for bit. The exact mode (spec.exact)

@@ -4,7 +4,7 @@ runs the whole Newmark time loop with no Python call per step.
 
 The kernel is a transcription of the Python reference (rotor/integrators/base.py
 ``integrate`` and newmark.py ``NewmarkStepper``, the force laws of rotor/elements.py,
-rotor/gear.py and the housing's motor reaction, the Recorder of coupling/results.py); the
+rotor/gear.py and the housing's motor reaction, the Recorder of coupling/run/results.py, with the sampling rule of rotor/sampling.py); the
 Python engine stays the reference and the two agree to round-off.
 
 What the kernel runs (anything else raises :class:`NativeUnsupported`, whose message names

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..integrators.base import ENERGY_GAIN_LIMIT, IntegrationError, RunStats, initial_state
+from ..sampling import max_samples
 from .library import ABI_VERSION, GkSpec, GkStatus, NativeUnsupported, load
 
 
@@ -20,17 +21,6 @@ class Recording:
 
     columns: dict
     states: dict
-
-
-def _capacity(n_calls: int, span: float, interval: float, t_end: float) -> int:
-    """Most samples a run of n_calls recorder calls can take at ``interval`` [s]: samples
-    are at least interval - 1e-12 max(1, t) apart (coupling.results._due)."""
-    if interval <= 0.0:
-        return n_calls
-    gap = interval - 1e-12 * max(1.0, abs(t_end))
-    if gap <= 0.0:
-        return n_calls
-    return int(min(n_calls, math.floor(span / gap) + 2))
 
 
 def _ptr(a):
@@ -98,8 +88,8 @@ def _run(plan, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0,
 
 def _output(n_signals: int, n: int, n_calls: int, span: float, sample_interval: float,
             state_interval: float, t_end: float) -> _Output:
-    sig_cap = _capacity(n_calls, span, sample_interval, t_end)
-    state_cap = _capacity(n_calls, span, state_interval, t_end) if state_interval > 0 else 0
+    sig_cap = max_samples(n_calls, span, sample_interval, t_end)
+    state_cap = max_samples(n_calls, span, state_interval, t_end) if state_interval > 0 else 0
     return _Output(np.zeros((n_signals, sig_cap)), np.zeros(max(state_cap, 1)),
                    np.zeros((max(state_cap, 1), n)), sig_cap, state_cap)
 
