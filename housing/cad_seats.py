@@ -20,17 +20,25 @@ def find_seat_faces(seat: Seat, extent: float) -> list:
     tol = max(1e-6 * extent, 1e-3 * seat.radius)
     faces = []
     for _, s in gmsh.model.getEntities(2):
-        lo, hi = gmsh.model.getParametrizationBounds(2, s)
-        u = np.linspace(lo[0], hi[0], 5)
-        v = np.linspace(lo[1], hi[1], 5)
-        uv = np.array([[x, y] for x in u for y in v]).ravel()
-        p = np.asarray(gmsh.model.getValue(2, s, uv)).reshape(-1, 3) - c
-        ax = p @ a
-        rad = np.linalg.norm(p - np.outer(ax, a), axis=1)
+        ax, rad = _axial_and_radial(s, c, a)
         if np.all(np.abs(rad - seat.radius) < tol) and ax.min() < seat.width / 2 \
                 and ax.max() > -seat.width / 2:
             faces.append(s)
     return faces
+
+
+def _axial_and_radial(s: int, c, a):
+    """Axial and radial coordinates [m] about the axis a through c of 25 points of surface
+    ``s`` (a 5 x 5 grid over its parameter range)."""
+    import gmsh
+
+    lo, hi = gmsh.model.getParametrizationBounds(2, s)
+    u = np.linspace(lo[0], hi[0], 5)
+    v = np.linspace(lo[1], hi[1], 5)
+    uv = np.array([[x, y] for x in u for y in v]).ravel()
+    p = np.asarray(gmsh.model.getValue(2, s, uv)).reshape(-1, 3) - c
+    ax = p @ a
+    return ax, np.linalg.norm(p - np.outer(ax, a), axis=1)
 
 
 #: A mid-surface seat's cylinder lies within this factor of the bore radius (about it: the
@@ -41,15 +49,7 @@ MIDSURFACE_SEAT_RADIUS_RANGE = 0.5
 def _face_radius(s: int, c, a, extent: float):
     """(radius, axial min, axial max) of surface ``s`` if it lies on a cylinder about the
     axis a through c (25 parameter samples), else None."""
-    import gmsh
-
-    lo, hi = gmsh.model.getParametrizationBounds(2, s)
-    u = np.linspace(lo[0], hi[0], 5)
-    v = np.linspace(lo[1], hi[1], 5)
-    uv = np.array([[x, y] for x in u for y in v]).ravel()
-    p = np.asarray(gmsh.model.getValue(2, s, uv)).reshape(-1, 3) - c
-    ax = p @ a
-    rad = np.linalg.norm(p - np.outer(ax, a), axis=1)
+    ax, rad = _axial_and_radial(s, c, a)
     r = float(np.median(rad))
     if r <= 1e-9 * extent or np.abs(rad - r).max() > max(1e-6 * extent, 1e-3 * r):
         return None
