@@ -20,7 +20,8 @@ import dataclasses
 
 import numpy as np
 
-from rotor.elements import Nonlinear, kernel_motor_law
+from rotor.elements import Nonlinear
+from rotor.motor import kernel_motor_law
 from rotor.model import LinearBlock, RotorModel
 
 PREFIX = "housing"

@@ -14,7 +14,8 @@ from coupling.modal_housing import housing_block, select_modes, stator_rotation_
 from coupling.partitioned import PartitionedStepper
 from coupling.run.simulate import simulate
 from housing.modes_file import ModesData
-from rotor.elements import Bearing, Disk, Motor, linear_motor_law
+from rotor.elements import Bearing, Disk
+from rotor.motor import Motor, linear_motor_law
 from rotor.integrators import IntegrationError, NewmarkStepper, integrate
 from rotor.model import assemble
 from rotor.shaft import Shaft

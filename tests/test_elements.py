@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from rotor.elements import (Bearing, Disk, Loss, Motor, linear_motor_law, table_motor_law)
+from rotor.elements import Bearing, Disk, Loss
+from rotor.motor import Motor, linear_motor_law, table_motor_law
 from rotor.integrators import NewmarkStepper, integrate
 from rotor.model import assemble
 from rotor.shaft import Shaft

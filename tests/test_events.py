@@ -13,7 +13,8 @@ import pytest
 
 from .test_gear_impact import J_G, J_P, K_MESH, M_EFF, OMEGA, R_G, R_P, torsional_pair
 from coupling.studies.clearance_exact import evaluate, exact_clearance
-from rotor.elements import Bearing, Disk, Motor
+from rotor.elements import Bearing, Disk
+from rotor.motor import Motor
 from rotor.gear import GearImpact, GearPair, PitchError
 from rotor.integrators import NewmarkStepper, integrate
 from rotor.integrators.events import EventNewmarkStepper

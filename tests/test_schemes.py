@@ -25,7 +25,8 @@ from coupling.modal_housing import housing_block
 from coupling.scene.build import build_rotor
 from coupling.scene.load import load_scene
 from coupling.studies.ivp_reference import integrate_ivp
-from rotor.elements import Bearing, Disk, Loss, Motor, Nonlinear, linear_motor_law
+from rotor.elements import Bearing, Disk, Loss, Nonlinear
+from rotor.motor import Motor, linear_motor_law
 from rotor.gear import GearImpact
 from rotor.integrators import IntegrationError, NewmarkStepper, StepFailure, integrate
 from rotor.integrators.base import State, initial_state

@@ -6,7 +6,8 @@ import re
 
 import numpy as np
 
-from rotor.elements import Bearing, Disk, Loss, Motor, linear_motor_law, table_motor_law
+from rotor.elements import Bearing, Disk, Loss
+from rotor.motor import Motor, linear_motor_law, table_motor_law
 from rotor.gear import GearGeometryError, GearPair, PitchError
 from rotor.model import RotorModel, assemble
 from rotor.shaft import Shaft
