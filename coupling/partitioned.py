@@ -70,9 +70,14 @@ class PartitionedStepper(NewmarkStepper):
         self.C_HX[:, self.H] -= self.Cb
         self.S = np.vstack([rows[:, self.H] for rows in lay.seat_rows.values()])
         self._housing_lu: dict = {}
+        self._housing_factorizations = 0
         self.interface_iterations = 0
         self.max_interface_seen = 0
         self.steps_taken = 0
+
+    @property
+    def factorizations(self) -> int:
+        return self.newton.factorizations + self._housing_factorizations
 
     # -- the housing's step: linear, its own matrices only -------------------------------
     def _housing_step(self, F_H, s0: State, dt):
@@ -82,7 +87,7 @@ class PartitionedStepper(NewmarkStepper):
         if lu is None:
             lu = lu_factor(self.Kb + cC * self.Cb + cM * self.Mb, check_finite=False)
             self._housing_lu[dt] = lu
-            self.factorizations += 1
+            self._housing_factorizations += 1
         q0, v0, a0 = s0.q[self.H], s0.v[self.H], s0.a[self.H]
         a_c = -cM * dt * v0 - (0.5 / b - 1.0) * a0
         v_c = v0 + dt * ((1.0 - g) * a0 + g * a_c)
@@ -96,30 +101,12 @@ class PartitionedStepper(NewmarkStepper):
 
     # -- the rotor's step with the seats prescribed -------------------------------------
     def _rotor_step(self, s0: State, dt, delta):
-        """Newton on the rotor rows with delta[H] held; returns (delta, forces, iterations)."""
-        m, t1, R = self.model, s0.t + dt, self.R
-        correction = None
-        for it in range(self.max_iterations + 1):
-            q1 = s0.q + delta
-            v1, a1 = self.kinematics(delta, s0, dt)
-            f_c, f_n, states = m.forces(t1, q1, v1)
-            Ma, Cv, Kq = m.M @ a1, m.C @ v1, m.K @ q1
-            r = f_c + f_n - Ma - Cv - Kq
-            if not np.all(np.isfinite(r)):
-                raise StepFailure(f"non-finite unbalanced force at t = {t1:.9g} s")
-            r[self.H] = 0.0                      # the housing's rows are its own problem
-            if self._converged(r, (f_c, f_n, Ma, Cv, Kq), correction, delta,
-                               self._roundoff(delta, s0, q1, v1, dt)):
-                return delta, (f_c, f_n, states, q1, v1, a1), it
-            if it == self.max_iterations:
-                break
-            terms = [term for e in m.nonlinear for term in e.tangent()]
-            correction = np.zeros_like(delta)
-            correction[R] = lu_solve(self._factor(dt, states, terms, rows=R), r[R],
-                                     check_finite=False)
-            delta = delta + correction
-        raise StepFailure(f"the rotor's iteration did not converge in {self.max_iterations} "
-                          f"iterations at t = {t1:.9g} s (dt = {dt:.3g} s)")
+        """Newton on the rotor rows with delta[H] held (the shared Newton core on the rotor's
+        rows); returns (delta, forces, iterations)."""
+        eq = self.equations(s0, dt, rows=self.R,
+                            label=f"{self.name}, the rotor with the seats held: ")
+        sol = self.newton.solve(eq, delta)
+        return sol.delta, (sol.f_c, sol.f_n, sol.states, sol.q1, sol.v1, sol.a1), sol.iterations
 
     # -- one step: exchanges until the interface converges -------------------------------
     def step(self, s0: State, dt: float):

@@ -28,14 +28,15 @@ def linear_rotor(speed: float = 300.0):
 
 def linear_rotor_bench(quick: bool, repeats: int, say) -> dict:
     from coupling.run.results import Recorder
-    from rotor.integrators import NewmarkStepper, integrate
+    from coupling.run.steppers import make_stepper
+    from rotor.integrators import integrate
 
     model = linear_rotor()
     dt, t_end = 1e-4, (0.2 if quick else 10.0)
     plan = native.prepare(model, dt=dt)
     us, st = _median_run(lambda: _us(plan.run(t_end, dt, sample_interval=0.0)[1]), repeats)
     t_py = min(t_end, 0.2)
-    stats = integrate(model, NewmarkStepper(model), t_py, dt, on_step=Recorder(model, 0.0))
+    stats = integrate(model, make_stepper(model), t_py, dt, on_step=Recorder(model, 0.0))
     py_us = 1e6 * stats.wall_time_s / stats.steps
     say(f"    {model.n} DOF, dt = {dt:g} s, {st.steps} steps: native {us:.2f} us/step "
         f"({plan.solver}), {st.mean_iterations:.2f} iterations/step; Python {py_us:.1f} us/step")

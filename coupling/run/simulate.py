@@ -11,13 +11,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
-from rotor.integrators import SCHEMES, IntegrationError, integrate
-
-from coupling.scene.build import build_rotor
 from coupling.errors import GearsInputError, GearsRunError
-from coupling.partitioned import RELAXATIONS, PartitionedStepper
 from coupling.run.results import Recorder, Result, layout_description, summarize, write_h5, write_summary
+from coupling.run.steppers import scene_stepper
+from coupling.scene.build import build_rotor
 from coupling.scene.spec import Scene
+from rotor.integrators import IntegrationError, integrate
 
 log = logging.getLogger(__name__)
 
@@ -123,7 +122,7 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
         if engine != "python" else None
     try:
         if plan is None:
-            stepper = make_stepper(scene, model)
+            stepper = scene_stepper(scene, model)
             recorder = Recorder(model, scene.output.sample_interval_s, probes_of(scene, model),
                                 state_interval=scene.output.state_interval_s)
             stats = integrate(model, stepper, t_end or sv.t_end_s, dt or sv.dt_s,
@@ -195,18 +194,6 @@ class NativeRecorder:
     def result(self, meta=None) -> Result:
         return Result(dict(self.recording.columns), meta or {}, states=dict(self.recording.states),
                       layout=layout_description(self.model.layout))
-
-
-def make_stepper(scene: Scene, model):
-    """The scene's time stepper: its scheme, or the partitioned Newmark exchange when the
-    housing's coupling is 'fixed-point' or 'aitken'."""
-    sv, h = scene.solver, scene.housing
-    if h is not None and model.block is not None and h.coupling in RELAXATIONS:
-        return PartitionedStepper(model, h.coupling, h.interface_rtol,
-                                  h.max_interface_iterations, h.aitken_initial_relaxation,
-                                  rtol=sv.rtol, max_iterations=sv.max_iterations)
-    extra = {"rho_inf": sv.rho_inf} if sv.scheme == "generalized-alpha" else {}
-    return SCHEMES[sv.scheme](model, rtol=sv.rtol, max_iterations=sv.max_iterations, **extra)
 
 
 def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,

@@ -32,6 +32,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from coupling.run.steppers import make_stepper
 from coupling.studies.clearance_exact import evaluate, exact_clearance
 from coupling.studies.ivp_reference import integrate_ivp
 from rotor.elements import Disk
@@ -199,7 +200,7 @@ class Row:
 
 def _run(problem: Problem, scheme: str, dt: float):
     model = problem.build()
-    stepper = SCHEMES[scheme](model, rtol=1e-10)
+    stepper = make_stepper(model, scheme, rtol=1e-10)
     on_step, rows = _observe(model)
     stats = integrate(model, stepper, problem.t_end, dt, on_step=on_step)
     return _trace(rows), stats

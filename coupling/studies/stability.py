@@ -20,8 +20,9 @@ own, killed after a wall-time guard, so no case can hang the study. Outcomes:
   ``exception`` (any other exception, or a worker that died), ``timeout`` (the guard
   fired), ``unclear-failure`` (a GearsError or integrator error that does not say when),
   ``short`` (returned without reaching t_end), ``unstable`` (finished and finite, but the
-  mechanical energy rose above twice its budget, the initial energy plus all the work put
-  in: energy the scheme made up, a silent blow-up; see :class:`Watch`).
+  mechanical energy rose above the engine's own limit (rotor.integrators.base.ENERGY_GAIN_LIMIT
+  times its budget, the initial energy plus all the work put in): energy the scheme made
+  up and the engine did not stop, a silent blow-up; see stability_runs.Watch).
 
 Results: ``stability.csv`` (one row per run) and ``stability.md`` (the table, what each
 case probes, the defect count and the failure messages).
@@ -138,8 +139,9 @@ def markdown(rows: Sequence[dict], cases: Sequence[Case], settings: dict) -> str
             f"{_fmt(r['wall_time_s'], '.1f')} |")
     lines += ["", "The energy residual is the largest |E - E0 - W| over the run divided by "
               "the energy scale (positive work in, or the largest mechanical energy); the "
-              "energy gain is the largest excess of E over its budget E0 + W_in, divided by "
-              "the budget (0 for any physical motion; above 1: `unstable`); "
+              "energy gain is the engine's own measure, the largest E / (|E0| + W_in) (at most 1 "
+              "for any physical motion; above the engine's limit 2 a run is stopped, and one "
+              "that finishes above it is `unstable`); "
               "iterations are Newton corrections per step (0: the prediction was accepted); "
               "exchanges are rotor-housing exchanges per step.", "", "## The cases", ""]
     notes = {}

@@ -16,19 +16,17 @@ from typing import Callable, Sequence
 import numpy as np
 
 from coupling.errors import GearsError, GearsInputError
-from coupling.partitioned import RELAXATIONS, PartitionedStepper
+from coupling.partitioned import RELAXATIONS
+from coupling.run.steppers import make_stepper
 from coupling.studies.stability_cases import Case, mesh_omega
 from rotor.gear import GearImpact
-from rotor.integrators import SCHEMES, IntegrationError, StepFailure, integrate
-from rotor.integrators.base import EnergyAudit
+from rotor.integrators import IntegrationError, StepFailure, integrate
+from rotor.integrators.base import ENERGY_GAIN_LIMIT, EnergyAudit
 
 CLEAR, OK = "failed-clearly", "ok"
 NOT_DEFECTS = (OK, CLEAR)
 
 
-# A run whose mechanical energy exceeds twice its budget (E0 + positive work in) made up
-# energy: see Watch.
-ENERGY_GAIN_LIMIT = 1.0
 LOOSE_ENERGY = 1e-2                 # an ok run above this energy residual is listed apart
 COUPLINGS = ("condensed",) + RELAXATIONS          # for a housed case
 GROUNDED = "-"                                    # the coupling column of a case without housing
@@ -60,10 +58,9 @@ def jobs_of(cases: Sequence[Case], schemes: Sequence[str]) -> list[Job]:
     return jobs
 
 
-def make_stepper(job: Job, model):
-    if job.coupling in RELAXATIONS:
-        return PartitionedStepper(model, job.coupling)
-    return SCHEMES[job.scheme](model, rtol=1e-8, max_iterations=30)
+def make_job_stepper(job: Job, model):
+    """The job's stepper, with the scene keys' default settings (coupling.run.steppers)."""
+    return make_stepper(model, job.scheme, job.coupling)
 _TIME = re.compile(r"\bt\s*=\s*[-+]?(\d|\.\d)")
 
 
@@ -93,17 +90,18 @@ class Watch:
     largest contact force, the number of discrete-state changes, and the energy gain.
 
     Energy gain: the mechanical energy E = T + V of a passive model can never exceed its
-    budget E0 + W_in (the initial energy plus the positive work put in; damping only takes
-    energy out). ``gain`` is max_t (E(t) - E0 - W_in(t)) / (E0 + W_in(t_end)): above 1, the
-    scheme has made up more energy than the physics ever had (the engine's own audit,
-    rotor.integrators.base.EnergyAudit, gives E and W_in).
+    budget |E0| + W_in (the initial energy plus the positive work put in; damping only takes
+    energy out). ``gain`` is the largest E / (|E0| + W_in) over the run, the engine's own
+    measure (rotor.integrators.base.EnergyAudit.gain): at most 1 for any physical motion;
+    above ENERGY_GAIN_LIMIT the engine stops the run as unstable, so a run that finishes
+    above it is a defect of the engine's audit.
     """
 
     def __init__(self, model):
         self.model = model
         self.gears = [e for e in model.nonlinear if isinstance(e, GearImpact)]
         self.finite, self.max_force, self.changes = True, 0.0, 0
-        self.audit, self.last, self.excess = None, None, 0.0
+        self.audit, self.last, self.largest = None, None, 0.0
 
     def __call__(self, s, info):
         if not (np.all(np.isfinite(s.q)) and np.all(np.isfinite(s.v))
@@ -124,23 +122,16 @@ class Watch:
             a = self.audit
             # the work the stepper booked piece by piece (located switches), if any
             a.update(self.last, s, getattr(info, "work", None))
-            E = a.residual + a.E0 + a.W
-            # (max() would swallow a NaN: max(0.0, nan) is 0.0)
-            if not math.isfinite(E - a.E0 - a.W_in):
-                self.finite = False
-            self.excess = max(self.excess, E - a.E0 - a.W_in)
+            gain = a.gain()
+            if not math.isfinite(gain):     # kept: max() would swallow a NaN
+                self.finite, self.largest = False, math.nan
+            elif math.isfinite(self.largest):
+                self.largest = max(self.largest, gain)
         self.last = s
 
     @property
     def gain(self) -> float:
-        if self.audit is None:
-            return 0.0
-        budget = self.audit.E0 + self.audit.W_in
-        if not (math.isfinite(budget) and math.isfinite(self.excess)):
-            return math.nan
-        if budget <= 0.0:
-            return math.inf if self.excess > 0.0 else 0.0
-        return self.excess / budget
+        return self.largest
 
 
 def run_one(job: Job, quick: bool) -> dict:
@@ -159,7 +150,7 @@ def run_one(job: Job, quick: bool) -> dict:
             gears = any(isinstance(e, GearImpact) for e in model.nonlinear)
             row["omega_contact_dt"] = mesh_omega(model) * setup.dt if gears else ""
             row["omega_max_dt"] = omega_max(model) * setup.dt
-            stepper = make_stepper(job, model)
+            stepper = make_job_stepper(job, model)
             watch = Watch(model)
             stats = integrate(model, stepper, setup.t_end, setup.dt, setup.q0, setup.v0,
                               max_halvings=setup.max_halvings, on_step=watch)
@@ -206,9 +197,10 @@ def run_one(job: Job, quick: bool) -> dict:
         elif watch.gain > ENERGY_GAIN_LIMIT:
             outcome = "unstable"
             message = (f"finished with finite states, but the mechanical energy rose to "
-                       f"{1 + watch.gain:.3g} times the energy budget E0 + W_in (initial "
-                       f"energy plus all work put in): energy made up by the scheme, with "
-                       f"no stop or warning from the engine")
+                       f"{watch.gain:.3g} times the energy budget |E0| + W_in (initial "
+                       f"energy plus all work put in), above the engine's limit "
+                       f"{ENERGY_GAIN_LIMIT:g}: energy made up by the scheme, with no stop "
+                       f"from the engine")
         else:
             outcome = OK
     row.update(outcome=outcome, message=message, wall_time_s=time.perf_counter() - wall0)

@@ -130,6 +130,35 @@ class EnergyAudit:
         return max(self.W_in, self.E_max)
 
 
+# -- why a run stopped: one wording for both engines (rotor/native reads these too) ------
+def non_finite_state(t1: float) -> IntegrationError:
+    return IntegrationError(f"non-finite state at t = {t1:.6g} s", t1)
+
+
+def non_finite_energy(t1: float) -> IntegrationError:
+    return IntegrationError(f"non-finite energy at t = {t1:.6g} s (an element's force or "
+                            "potential overflowed)", t1)
+
+
+def unstable(t1: float, E: float, gain: float, scheme: str) -> IntegrationError:
+    """The energy audit's stop: E [J] is ``gain`` times its budget (ENERGY_GAIN_LIMIT)."""
+    others = [n for n in ("newmark-events", "bathe") if n != scheme]
+    return IntegrationError(
+        f"numerically unstable at t = {t1:.6g} s: the mechanical energy ({E:.3g} J) is "
+        f"{gain:.3g} times what the initial state and the work put in can supply; the "
+        "scheme is making energy (a stiff switch stepped over: use "
+        f"{' or '.join(others)}, or a smaller dt)", t1)
+
+
+def step_failed(t0: float, dt: float, depth: int, why: str) -> IntegrationError:
+    """A step from t0 [s] that failed at the sub-step dt [s] after ``depth`` halvings,
+    ``why`` the Newton core's message."""
+    tried = (f"even at dt = {dt:.3g} s after {depth} halvings" if depth
+             else f"at dt = {dt:.3g} s (halving is off)")
+    return IntegrationError(f"the step from t = {t0:.9g} s did not converge {tried}: {why}",
+                            t0)
+
+
 def initial_state(model, t0: float, q0, v0) -> State:
     """Consistent initial acceleration a0 = M^-1 (f - C v0 - K q0).
 
@@ -175,19 +204,12 @@ def integrate(model, stepper, t_end: float, dt: float, q0=None, v0=None, t0: flo
             s_new = _advance(stepper, s, h, max_halvings, 0, info)
             s_new.t = t1      # no drift of the time grid
             if not (np.all(np.isfinite(s_new.q)) and np.all(np.isfinite(s_new.v))):
-                raise IntegrationError(f"non-finite state at t = {t1:.6g} s", t1)
+                raise non_finite_state(t1)
             audit.update(s, s_new, info.work)
             if not math.isfinite(audit.E):
-                raise IntegrationError(f"non-finite energy at t = {t1:.6g} s (an element's "
-                                       "force or potential overflowed)", t1)
+                raise non_finite_energy(t1)
             if audit.gain() > ENERGY_GAIN_LIMIT:
-                others = [n for n in ("newmark-events", "bathe")
-                          if n != getattr(stepper, "name", "")]
-                raise IntegrationError(
-                    f"numerically unstable at t = {t1:.6g} s: the mechanical energy "
-                    f"({audit.E:.3g} J) is {audit.gain():.3g} times what the initial state "
-                    "and the work put in can supply; the scheme is making energy (a stiff "
-                    f"switch stepped over: use {' or '.join(others)}, or a smaller dt)", t1)
+                raise unstable(t1, audit.E, audit.gain(), getattr(stepper, "name", ""))
             s = s_new
             stats.steps += 1
             stats.iterations += info.iterations
@@ -228,10 +250,7 @@ def _advance(stepper, s: State, dt: float, halvings_left: int, depth: int,
         return s1
     except StepFailure as why:
         if halvings_left == 0:
-            tried = f"even at dt = {dt:.3g} s after {depth} halvings" if depth else \
-                f"at dt = {dt:.3g} s (halving is off)" if halvings_left == depth == 0 else ""
-            raise IntegrationError(
-                f"the step from t = {s.t:.9g} s did not converge {tried}: {why}", s.t) from None
+            raise step_failed(s.t, dt, depth, str(why)) from None
         info.halvings += 1
         half = 0.5 * dt
         s_mid = _advance(stepper, s, half, halvings_left - 1, depth + 1, info)

@@ -87,7 +87,7 @@ import numpy as np
 from scipy.linalg import lu_factor, lu_solve
 
 from ..elements import Nonlinear
-from .base import State, StepFailure
+from .base import State
 from .newmark import NewmarkStepper
 
 log = logging.getLogger(__name__)
@@ -155,35 +155,14 @@ class EventNewmarkStepper(NewmarkStepper):
 
     def held_step(self, s0: State, h: float, keep_factors: bool = True):
         """A Newmark step of length h [s] from s0 with the discrete states held at
-        s0.states (NewmarkStepper.step with ``evaluate_in`` for ``evaluate``)."""
-        m = self.model
-        t1 = s0.t + h
-        delta = self.predict(s0, h)
-        correction = None
-        key = None
-        try:
-            for it in range(self.max_iterations + 1):
-                q1 = s0.q + delta
-                v1, a1 = self.kinematics(delta, s0, h)
-                f_c, f_n, held = self._forces_in(t1, q1, v1, s0.states)
-                Ma, Cv, Kq = m.M @ a1, m.C @ v1, m.K @ q1
-                r = f_c + f_n - Ma - Cv - Kq
-                if not np.all(np.isfinite(r)):
-                    raise StepFailure(f"non-finite unbalanced force at t = {t1:.9g} s")
-                if self._converged(r, (f_c, f_n, Ma, Cv, Kq), correction, delta,
-                                   self._roundoff(delta, s0, q1, v1, h)):
-                    return State(t1, q1, v1, a1, f_n, held), it
-                if it == self.max_iterations:
-                    break
-                terms = [term for e in m.nonlinear for term in e.tangent()]
-                key = (h, held, False)       # NewmarkStepper._factor's key
-                correction = lu_solve(self._factor(h, held, terms), r, check_finite=False)
-                delta = delta + correction
-        finally:
-            if not keep_factors and key is not None:
-                self._factors.pop(key, None)     # a one-off length: not worth keeping
-        raise StepFailure(f"no convergence in {self.max_iterations} iterations at "
-                          f"t = {t1:.9g} s (dt = {h:.3g} s, held states)")
+        s0.states (NewmarkStepper.step with ``evaluate_in`` for ``evaluate``); a one-off
+        length (``keep_factors`` False) does not keep its factors."""
+        def held(t, q, v):
+            return self._forces_in(t, q, v, s0.states)
+        eq = self.equations(s0, h, forces=held, label=f"{self.name}, held states: ",
+                            keep_factor=keep_factors)
+        sol = self.newton.solve(eq, self.predict(s0, h))
+        return State(s0.t + h, sol.q1, sol.v1, sol.a1, sol.f_n, sol.states), sol.iterations
 
     def consistent(self, t, q, v) -> State:
         """The state at (t, q, v) under the elements' own law, with a = M^-1 (f - C v - K q)

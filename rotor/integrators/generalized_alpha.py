@@ -22,11 +22,11 @@ Newmark residuals at t0 and t1, so from a balanced start it is Newmark's average
 acceleration (to round-off on a linear model, to the iteration tolerance otherwise).
 rho_inf < 1 damps the high frequencies (a stiff contact mode) while staying second order.
 
-Newton on Delta with K_eff = (1 - af)(K + K_t) + (1 - af) gamma / (beta dt) (C + C_t)
-+ (1 - am) / (beta dt^2) M, one LU per (dt, discrete states) as in
-:class:`~rotor.integrators.newmark.NewmarkStepper`, whose relative convergence tests are
-reused; the round-off floor is adapted to the weights. M is never inverted, so massless
-rows (the seats' static corrections) are algebraic equations like any other row.
+The Newton core (rotor.integrators.newton) solves for Delta with K_eff =
+(1 - af)(K + K_t) + (1 - af) gamma / (beta dt) (C + C_t) + (1 - am) / (beta dt^2) M, one
+LU per (dt, discrete states); this module supplies the weighted balance and its round-off
+level. M is never inverted, so massless rows (the seats' static corrections) are algebraic
+equations like any other row.
 
 F0 is the F1 of the step that produced the old state (kept while the caller hands back
 that very state), or model.forces at the old state otherwise (the first step, a state made
@@ -35,9 +35,8 @@ elsewhere).
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lu_factor, lu_solve
 
-from .base import State, StepFailure
+from .base import State
 from .newmark import NewmarkStepper
 
 
@@ -77,23 +76,10 @@ class GeneralizedAlphaStepper(NewmarkStepper):
         self._old = None       # (q, v, t, dt, f_c, f_n) of the last state returned
 
     # -- scheme ---------------------------------------------------------------------
-    def _factor(self, dt, states, tangent_terms):
-        key = (dt, states)
-        lu = self._factors.get(key)
-        if lu is None:
-            m = self.model
-            cK = 1.0 - self.af
-            cC = (1.0 - self.af) * self.gamma / (self.beta * dt)
-            cM = (1.0 - self.am) / (self.beta * dt * dt)
-            K_eff = cK * m.K + cC * m.C + cM * m.M
-            for u, w, k, c in tangent_terms:
-                K_eff = K_eff + (cK * k + cC * c) * np.outer(u, w)
-            lu = lu_factor(K_eff, check_finite=False)
-            if len(self._factors) > 256:      # many dt values (halvings) or states
-                self._factors.clear()
-            self._factors[key] = lu
-            self.factorizations += 1
-        return lu
+    def coefficients(self, dt):
+        """(cK, cC, cM) of K_eff for the balance at the intermediate instant."""
+        return (1.0 - self.af, (1.0 - self.af) * self.gamma / (self.beta * dt),
+                (1.0 - self.am) / (self.beta * dt * dt))
 
     def _old_forces(self, s0: State):
         """(f_c, f_n) at the old state: kept from the step that returned ``s0`` (the same
@@ -106,56 +92,38 @@ class GeneralizedAlphaStepper(NewmarkStepper):
         f_c, f_n, _ = self.model.forces(s0.t, s0.q, s0.v)
         return f_c, f_n
 
-    # -- nonlinear step ---------------------------------------------------------------
-    def step(self, s0: State, dt: float):
+    def equations(self, s0: State, dt, forces=None, label=None, rows=None,
+                  keep_factor: bool = True):
+        """The balance at the intermediate instant, the old values' share fixed."""
         m = self.model
         am, af = self.am, self.af
-        t1 = s0.t + dt
+        eq = super().equations(s0, dt, forces, label, rows, keep_factor)
         f_c0, f_n0 = self._old_forces(s0)
-        # The old values' share of the balance, fixed through the iteration.
         Ma0, Cv0, Kq0 = am * (m.M @ s0.a), af * (m.C @ s0.v), af * (m.K @ s0.q)
         fc0, fn0 = af * f_c0, af * f_n0
-        delta = self.predict(s0, dt)
-        correction = None
-        with np.errstate(over="ignore", invalid="ignore"):
-            for it in range(self.max_iterations + 1):
-                if not np.all(np.isfinite(delta)):
-                    raise StepFailure(f"{self.name}: non-finite Newton iterate at "
-                                      f"t = {t1:.9g} s (dt = {dt:.3g} s): the Newton "
-                                      "iteration diverged")
-                q1 = s0.q + delta
-                v1, a1 = self.kinematics(delta, s0, dt)
-                f_c, f_n, states = m.forces(t1, q1, v1)
-                terms = ((1.0 - af) * f_c + fc0, (1.0 - af) * f_n + fn0,
-                         (1.0 - am) * (m.M @ a1) + Ma0, (1.0 - af) * (m.C @ v1) + Cv0,
-                         (1.0 - af) * (m.K @ q1) + Kq0)
-                r = terms[0] + terms[1] - terms[2] - terms[3] - terms[4]
-                if not np.all(np.isfinite(r)):
-                    raise StepFailure(f"{self.name}: non-finite unbalanced force at "
-                                      f"t = {t1:.9g} s (dt = {dt:.3g} s): the Newton "
-                                      "iteration diverged")
-                if self._converged(r, terms, correction, delta,
-                                   self._roundoff(delta, s0, q1, v1, dt)):
-                    self._old = (q1, v1, t1, dt, f_c, f_n)
-                    return State(t1, q1, v1, a1, f_n, states), it
-                if it == self.max_iterations:
-                    break
-                tangent = [term for e in m.nonlinear for term in e.tangent()]
-                correction = lu_solve(self._factor(dt, states, tangent), r,
-                                      check_finite=False)
-                delta = delta + correction
-        raise StepFailure(f"{self.name}: no convergence in {self.max_iterations} iterations "
-                          f"at t = {t1:.9g} s (dt = {dt:.3g} s)")
+
+        def terms(f_c, f_n, q1, v1, a1):
+            return ((1.0 - af) * f_c + fc0, (1.0 - af) * f_n + fn0,
+                    (1.0 - am) * (m.M @ a1) + Ma0, (1.0 - af) * (m.C @ v1) + Cv0,
+                    (1.0 - af) * (m.K @ q1) + Kq0)
+        eq.terms, eq.tag = terms, "generalized-alpha"
+        return eq
+
+    # -- nonlinear step ---------------------------------------------------------------
+    def step(self, s0: State, dt: float):
+        sol = self.newton.solve(self.equations(s0, dt), self.predict(s0, dt))
+        t1 = s0.t + dt
+        self._old = (sol.q1, sol.v1, t1, dt, sol.f_c, sol.f_n)
+        return State(t1, sol.q1, sol.v1, sol.a1, sol.f_n, sol.states), sol.iterations
 
     def _roundoff(self, delta, s0, q1, v1, dt):
         """Round-off level of the residual, row by row: eps times the size of the weighted
         terms before they cancel (as Newmark's, with the alpha weights). The position
         term uses |q0| + |Delta|, not |q1|: q1 = q0 + Delta carries eps |q0| even when the
         sum nearly cancels (a stiff mode at omega dt >> 1 brought almost to rest)."""
-        aM, aC, aK = self._abs
         b, am, af = self.beta, self.am, self.af
         acc = ((1.0 - am) * (np.abs(delta) + dt * np.abs(s0.v)) / (b * dt * dt)
                + ((1.0 - am) * abs(0.5 / b - 1.0) + abs(am)) * np.abs(s0.a))
         vel = (1.0 - af) * np.abs(v1) + af * np.abs(s0.v)
         pos = np.abs(s0.q) + (1.0 - af) * np.abs(delta)
-        return 64 * np.finfo(float).eps * (aM @ acc + aC @ vel + aK @ pos)
+        return self.newton.roundoff_sizes(acc, vel, pos)

@@ -123,7 +123,8 @@ typedef struct gk_status {
    * non-finite state after a step; kind 3, a non-finite energy; kind 4, an energy above
    * energy_gain_limit times its budget (numerically unstable) */
   int32_t fail_kind;
-  int32_t why_kind;              /* 1 non-finite unbalanced force, 2 no convergence */
+  int32_t why_kind;              /* 1 non-finite unbalanced force, 2 no convergence, 3 a
+                                    non-finite Newton iterate */
   int32_t fail_depth;
   int32_t dense_fallbacks;       /* factorizations of solver 1 that fell back to dense */
   double fail_t;                 /* kind 1: start of the failing sub-step; kind 2: t1 */

@@ -47,6 +47,12 @@ RoundoffSizes Newmark::roundoff(double dt) const {
 }
 
 // -------------------------------------------------------------------------- Newton
+static bool all_finite(const Vec &x) {
+  for (double xi : x)
+    if (!std::isfinite(xi)) return false;
+  return true;
+}
+
 void Newton::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
   m_ = &model;
   solver_ = &solver;
@@ -68,6 +74,10 @@ int Newton::solve(const Scheme &scheme, const State &s0, double dt, State &s1, i
   scheme.predict(s0, dt, delta_.data());
   bool have_corr = false;
   for (int it = 0; it <= sp_->max_iterations; ++it) {
+    if (!all_finite(delta_)) {
+      why_kind = NON_FINITE_ITERATE; why_t1 = t1; why_dt = dt;
+      return NON_FINITE_ITERATE;
+    }
     iterate(scheme, s0, dt);
     if (!residual(t1, have_corr)) {
       why_kind = NON_FINITE; why_t1 = t1; why_dt = dt;

@@ -64,9 +64,10 @@ class Newmark final : public Scheme {
 // discrete state) (a modified Newton: the state-dependent slopes stay out of K_eff).
 class Newton {
  public:
-  enum Outcome { CONVERGED = 0, NON_FINITE = 1, NO_CONVERGENCE = 2 };
+  enum Outcome { CONVERGED = 0, NON_FINITE = 1, NO_CONVERGENCE = 2, NON_FINITE_ITERATE = 3 };
   void build(Model &model, LinearSolver &solver, const gk_spec &sp);
-  // CONVERGED (s1 and iters set), NON_FINITE or NO_CONVERGENCE (why_* set).
+  // CONVERGED (s1 and iters set), NON_FINITE (the residual), NON_FINITE_ITERATE or
+  // NO_CONVERGENCE (why_* set): the outcomes of rotor/integrators/newton.py's solve.
   int solve(const Scheme &scheme, const State &s0, double dt, State &s1, int &iters);
   int why_kind = 0;                 // the last failure: its Outcome,
   double why_t1 = 0.0, why_dt = 0.0;   // the time it aimed at [s] and its step [s]

@@ -9,7 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..integrators.base import ENERGY_GAIN_LIMIT, IntegrationError, RunStats, initial_state
+from ..integrators.base import (ENERGY_GAIN_LIMIT, IntegrationError, RunStats, initial_state,
+                                non_finite_energy, non_finite_state, step_failed, unstable)
+from ..integrators.newton import diverged, no_convergence
 from ..sampling import max_samples
 from .library import ABI_VERSION, GkSpec, GkStatus, NativeUnsupported, load
 
@@ -157,26 +159,19 @@ def _fill_stats(stats: RunStats, st: GkStatus) -> None:
 
 
 def _failure(st: GkStatus, max_iterations: int) -> IntegrationError:
-    """The IntegrationError integrate() raises for the same failure, word for word."""
+    """The IntegrationError integrate() raises for the same failure, word for word (the
+    messages of rotor.integrators.base and .newton)."""
     if st.fail_kind == 2:
-        return IntegrationError(f"non-finite state at t = {st.fail_t:.6g} s", st.fail_t)
+        return non_finite_state(st.fail_t)
     if st.fail_kind == 3:
-        return IntegrationError(f"non-finite energy at t = {st.fail_t:.6g} s (an element's "
-                                "force or potential overflowed)", st.fail_t)
+        return non_finite_energy(st.fail_t)
     if st.fail_kind == 4:
-        return IntegrationError(
-            f"numerically unstable at t = {st.fail_t:.6g} s: the mechanical energy "
-            f"({st.fail_E:.3g} J) is {st.fail_gain:.3g} times what the initial state "
-            "and the work put in can supply; the scheme is making energy (a stiff "
-            "switch stepped over: use newmark-events or bathe, or a smaller dt)", st.fail_t)
+        return unstable(st.fail_t, st.fail_E, st.fail_gain, "newmark")
+    label = "newmark: "
     if st.why_kind == 1:
-        why = f"non-finite unbalanced force at t = {st.why_t1:.9g} s"
+        why = diverged(label, "non-finite unbalanced force", st.why_t1, st.why_dt)
+    elif st.why_kind == 3:
+        why = diverged(label, "non-finite Newton iterate", st.why_t1, st.why_dt)
     else:
-        why = (f"no convergence in {max_iterations} iterations at "
-               f"t = {st.why_t1:.9g} s (dt = {st.why_dt:.3g} s)")
-    depth = st.fail_depth
-    tried = (f"even at dt = {st.fail_dt:.3g} s after {depth} halvings" if depth
-             else f"at dt = {st.fail_dt:.3g} s (halving is off)")
-    return IntegrationError(f"the step from t = {st.fail_t:.9g} s did not converge {tried}: "
-                            f"{why}", st.fail_t)
-
+        why = no_convergence(label, max_iterations, st.why_t1, st.why_dt)
+    return step_failed(st.fail_t, st.fail_dt, st.fail_depth, why)
