@@ -14,6 +14,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from ..elements import Bearing
+from ..integrators.newton import dof_groups
 from .library import NativeUnsupported, load
 from .records import QUANTITIES, KernelRecords, _csr
 from .run import _run
@@ -220,15 +221,10 @@ def _csr_union(mats, keep=None):
 
 
 def _groups(names) -> np.ndarray:
-    """The DOF groups of NewmarkStepper: translations, bending, torsion, the rest."""
-    kind = np.array([n.rsplit(".", 1)[-1] for n in names])
-    translations = np.isin(kind, ("u", "v", "w"))
-    bending = np.isin(kind, ("theta_y", "theta_z"))
-    torsion = kind == "theta_x"
-    groups = [g for g in (translations, bending, torsion,
-                          ~(translations | bending | torsion)) if g.any()]
+    """The Newton core's DOF groups (rotor.integrators.newton.dof_groups) as a group index
+    per DOF."""
     out = np.full(len(names), -1, np.int32)
-    for i, g in enumerate(groups):
+    for i, g in enumerate(dof_groups(names)):
         out[g] = i
     return out
 
