@@ -165,3 +165,59 @@ def linear_response(zeta, F_m, F_a, Omega):
     """The no-separation orbit x = 1 + F_m + A cos(Omega tau - phi): (A, phi)."""
     A = F_a * Omega ** 2 / math.hypot(1 - Omega ** 2, 2 * zeta * Omega)
     return A, math.atan2(2 * zeta * Omega, 1 - Omega ** 2)
+
+
+class HarmonicForce(Forcing):
+    """F cos(Omega t) [N] on DOF 0 (Omega [rad/s])."""
+
+    name = "harmonic_force"
+
+    def __init__(self, F, Omega):
+        self.F, self.Omega = F, Omega
+
+    def evaluate(self, t, q, v, f_c, f_n):
+        f_n[0] += self.F * math.cos(self.Omega * t)
+        return None
+
+
+class SeriesSeat:
+    """A mass on a spring whose far end is a massless node (a seat's static correction)
+    held to ground by a spring and a damper in parallel, the mass forced harmonically:
+
+        m x'' + c1 x' + k1 (x - z) = F cos(Omega t)
+        c2 z' + k2 z + k1 (z - x) = 0           (no mass: z is a first-order state)
+
+    Units SI: m [kg], k [N/m], c [N s/m], F [N], Omega [rad/s]."""
+
+    dof_names = ["mass.u_x", "seat.u_x"]
+    n = 2
+    block = None
+
+    def __init__(self, m=0.2, k1=4e5, c1=2.0, k2=8e5, c2=1500.0, F=10.0,
+                 Omega=2 * math.pi * 150):
+        self.M = np.diag([m, 0.0])
+        self.C = np.diag([c1, c2])
+        self.K = np.array([[k1, -k1], [-k1, k1 + k2]])
+        self.nonlinear = [HarmonicForce(F, Omega)]
+
+    def forces(self, t, q, v):
+        f_c, f_n = np.zeros(2), np.zeros(2)
+        states = tuple(e.evaluate(t, q, v, f_c, f_n) for e in self.nonlinear)
+        return f_c, f_n, states
+
+    def potential(self, q):
+        return 0.0
+
+    def harmonic_response(self):
+        """The complex amplitudes (K - Omega^2 M + i Omega C)^-1 F e_0 [m]."""
+        f = self.nonlinear[0]
+        return np.linalg.solve(self.K - f.Omega ** 2 * self.M + 1j * f.Omega * self.C,
+                               np.array([f.F, 0.0]))
+
+    def exponents(self):
+        """The three roots lambda [1/s] of det(K + lambda C + lambda^2 M) = 0 (a cubic:
+        the massless node takes one root)."""
+        (m, _), (c1, c2) = np.diag(self.M), np.diag(self.C)
+        k1, k2 = self.K[0, 0], self.K[1, 1] - self.K[0, 0]
+        # (m l^2 + c1 l + k1)(c2 l + k1 + k2) - k1^2 = 0
+        return np.roots(np.polymul([m, c1, k1], [c2, k1 + k2]) - np.array([0, 0, 0, k1 * k1]))

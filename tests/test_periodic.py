@@ -8,6 +8,10 @@
   orbit is the closed-form linear response (1e-6), and separation begins where the
   closed form says (Omega = 0.7089 for F_a = 0.1; 0.9038 and 1.1427 for F_a = 0.025, to
   the reference's 4 digits);
+- a mass on a spring in series with a massless seat (a static correction's DOF, spring and
+  damper to ground): the orbit against the closed-form harmonic response (1e-6 of the
+  amplitude) and the multipliers against exp(lambda T) of the cubic det(K + l C + l^2 M)
+  (1e-6; the massless node's velocity adds one multiplier 0);
 - every element's exact tangent (add_jacobian) against central differences (1e-6).
 """
 from __future__ import annotations
@@ -23,7 +27,7 @@ from rotor.periodic.floquet import floquet
 from rotor.periodic.problem import PeriodicError, PeriodicProblem, rigid_rotation
 from rotor.periodic.shooting import find_orbit, pack
 from rotor.shaft import Shaft
-from tests.periodic_models import AppliedTorque, KahramanSingh, linear_response
+from tests.periodic_models import AppliedTorque, KahramanSingh, SeriesSeat, linear_response
 
 J1, J2, C1, C2 = 6.9e-5, 1.98e-4, 5e-4, 2e-5      # kg m^2, N m s/rad
 T_MEAN, T_AMP, F_HZ, PHASE = 0.6, 0.1, 100.0, 0.3  # N m, N m, Hz, rad
@@ -90,6 +94,33 @@ def test_held_speed_holding_torque_against_balance():
     assert orbit.omega == held
 
 
+def test_massless_seat_orbit_and_multipliers_against_closed_form():
+    """DOFs without mass (the residual flexibility's static corrections) are first-order
+    states of the step map: the orbit is the closed-form harmonic response and the
+    multipliers are exp(lambda T) of the three roots, plus 0 for the node's velocity. The
+    multipliers carry Newmark's second-order error (1.0e-6 at 4000 steps a period): they
+    must be within 1e-6 at 8000 and converge at order 2 (the error ratio 4 within 10 %)."""
+    model = SeriesSeat()
+    Omega = model.nonlinear[0].Omega
+    T = 2 * math.pi / Omega
+    X = model.harmonic_response()
+    amp = np.abs(X).max()
+    exact = np.sort(np.abs(np.exp(model.exponents() * T)))
+    errors = []
+    for steps in (4000, 8000):
+        orbit = find_orbit(PeriodicProblem(model, T, steps), np.zeros(4),
+                           np.array([1e-5, 1e-5, 1e-2, 1e-2]), tol=1e-11)
+        assert np.abs(orbit.q0 - X.real).max() < 1e-6 * amp
+        assert np.abs(orbit.v0 - (1j * Omega * X).real).max() < 1e-6 * Omega * amp
+        seat = (X[1] * np.exp(1j * Omega * orbit.run.t)).real
+        assert np.abs(orbit.run.q[:, 1] - seat).max() < 1e-6 * amp
+        mu = floquet(orbit.monodromy).multipliers
+        assert abs(mu[-1]) < 1e-12                   # the massless node's velocity
+        errors.append(np.abs(np.sort(np.abs(mu[:-1])) / exact - 1.0).max())
+    assert errors[1] < 1e-6
+    assert 3.6 < errors[0] / errors[1] < 4.4
+
+
 @pytest.mark.parametrize("omega", [0.3, 0.5, 0.65])
 def test_kahraman_singh_below_separation_is_the_linear_response(omega):
     zeta, F_m, F_a = 0.05, 0.1, 0.1
@@ -151,11 +182,13 @@ def test_exact_tangents_against_central_differences():
     assert {"_QuadraticLoss", "_MotorTorque", "_BilinearAxial"} <= checked
 
 
-def test_a_problem_without_mass_on_a_dof_is_refused():
+def test_a_problem_without_any_mass_is_refused():
+    """Massless DOFs are taken (test_massless_seat_...); a model with no mass at all has
+    no dynamics and is refused with a message."""
     model = KahramanSingh()
     model.M = np.zeros((1, 1))
     from rotor.periodic.period_map import PeriodMap
-    with pytest.raises(PeriodicError, match="without mass"):
+    with pytest.raises(PeriodicError, match="no DOF with mass"):
         PeriodMap(PeriodicProblem(model, 1.0, 10))
 
 

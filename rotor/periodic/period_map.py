@@ -59,10 +59,14 @@ class PeriodMap:
         self.problem = problem
         self.stepper = NewmarkStepper(problem.model, rtol=rtol, max_iterations=40)
         M = problem.model.M
-        if np.any(~np.any(M != 0.0, axis=1)):
-            raise PeriodicError("the model has DOFs without mass (static seat corrections); "
-                                "the periodic solver needs every DOF to carry mass")
-        self._M_lu = lu_factor(M)
+        # DOFs without mass (the seats' static corrections) are algebraic in the steps:
+        # their acceleration is not a state (the stepper starts and restarts it at zero),
+        # so M^-1 acts on the rows with mass only (docs/periodic.md, "DOFs without mass").
+        self._massive = np.any(M != 0.0, axis=1)
+        if not self._massive.any():
+            raise PeriodicError("the model has no DOF with mass: nothing in it moves "
+                                "dynamically, so there is no periodic orbit to seek")
+        self._M_lu = lu_factor(M[np.ix_(self._massive, self._massive)])
         # Damped gear meshes (a force that jumps at onset): each with both flanks' onset
         # surface, whose rows give the penetration, its gradient and the load rows.
         self._onsets = [(e, e.surface((False, False), (True, True)))
@@ -93,7 +97,7 @@ class PeriodMap:
             rhs = -(K_t @ Phi_q + C_t @ Phi_v)
             if held:
                 rhs[:, -1] += row
-            Phi_a = lu_solve(self._M_lu, rhs)
+            Phi_a = self._accel(rhs)
         out = PeriodRun(s.q, s.v)
         if record:
             T, Q, V, A = [s.t], [s.q], [s.v], [s.a]
@@ -128,12 +132,12 @@ class PeriodMap:
                     rhs = -(K_t @ Phi_q + C_t @ Phi_v)
                     if held:
                         rhs[:, -1] += row
-                    Phi_a = lu_solve(self._M_lu, rhs)
+                    Phi_a = self._accel(rhs)
                 if saltation and self._onsets and self._saltation(s, s1, Phi_q, Phi_v):
                     rhs = -(K_t @ Phi_q + C_t @ Phi_v)
                     if held:
                         rhs[:, -1] += row
-                    Phi_a = lu_solve(self._M_lu, rhs)
+                    Phi_a = self._accel(rhs)
             s = s1
             if record:
                 T.append(s.t)
@@ -148,6 +152,13 @@ class PeriodMap:
             out.t, out.q, out.v, out.a = (np.array(x) for x in (T, Q, V, A))
         return out
 
+    def _accel(self, rhs):
+        """M^-1 rhs on the rows with mass, zero on the massless ones (as the stepper's
+        consistent acceleration), for a vector or an (n, k) matrix."""
+        out = np.zeros_like(rhs)
+        out[self._massive] = lu_solve(self._M_lu, rhs[self._massive])
+        return out
+
     def _saltation(self, s0, s1, Phi_q, Phi_v) -> bool:
         """Apply the saltation of every damped flank that closed in this step (its
         penetration g <= 0 at the step's start, > 0 at its end): dv -= c M^-1 m (w . dq),
@@ -159,7 +170,7 @@ class PeriodMap:
             g1, W, N, _ = flanks.rows(s1.q, s1.v)
             for i in range(flanks.size):
                 if g0[i] <= 0.0 < g1[i]:
-                    jump = lu_solve(self._M_lu, -N[i])
+                    jump = self._accel(-N[i])
                     Phi_v -= e.c * np.outer(jump, W[i] @ Phi_q)
                     any_ = True
         return any_

@@ -70,7 +70,9 @@ def with_parameter(scene, parameter: str, value: float, modes=None):
 def critical_damping(model, gear: str) -> float:
     """2 sqrt(k m_eff) [N s/m] of a mesh's relative mode, m_eff = 1 / (w_S M^-1 w_S) [kg]."""
     e = next(x for x in model.nonlinear if getattr(x, "name", None) == gear and hasattr(x, "w_S"))
-    m_eff = 1.0 / (e.w_S @ np.linalg.solve(model.M, e.w_S))
+    massive = np.any(model.M != 0.0, axis=1)       # the seats' static corrections carry none
+    w = e.w_S[massive]
+    m_eff = 1.0 / (w @ np.linalg.solve(model.M[np.ix_(massive, massive)], w))
     return 2.0 * math.sqrt(e.k * m_eff)
 
 
