@@ -251,16 +251,25 @@ def _report(summary, rows, sweeps, s, scene) -> str:
               f"{unit}, {j['from']} -> {j['to']}, peak load {j['peak_force_N'][0]:.4g} -> "
               f"{j['peak_force_N'][1]:.4g} N" for j in summary["sweep_jumps"]] or \
         ["- no jump"]
+    housed = any("housing_accel_peak_m_per_s2" in x.figures for x in sweeps)
+    acc_head, acc_rule = (" housing accel [m/s^2] |", "---|") if housed else ("", "")
+
+    def acc(figures):
+        a = figures.get("housing_accel_peak_m_per_s2")
+        return (f" {a:.4g} |" if a is not None else " - |") if housed else ""
     if summary["startups"]:
         lines += ["", "## Start-ups from rest (which branch a run-up falls on)", "",
-                  "| p | class | peak load [N] | contact fraction | lands on |", "|---|---|---|---|---|"]
-        lines += [f"| {x['p']:.6g} | {x['class']} | {x['peak_force_N']:.4g} | "
-                  f"{x['contact_fraction']:.3f} | {x['branch']} |" for x in summary["startups"]]
-    lines += ["", "| direction | p | periodic | class | peak load [N] | contact fraction |",
-              "|---|---|---|---|---|---|"]
+                  "| p | class | peak load [N] | contact fraction |" + acc_head + " lands on |",
+                  "|---|---|---|---|" + acc_rule + "---|"]
+        lines += [f"| {x.p:.6g} | {x.figures['class']} | {x.figures['peak_force_N']:.4g} | "
+                  f"{x.figures['contact_fraction']:.3f} |{acc(x.figures)} {b['branch']} |"
+                  for x, b in zip([sp for sp in sweeps if sp.direction == "start-up"],
+                                  summary["startups"])]
+    lines += ["", "| direction | p | periodic | class | peak load [N] | contact fraction |"
+              + acc_head, "|---|---|---|---|---|---|" + acc_rule]
     lines += [f"| {x.direction} | {x.p:.6g} | {'x%d' % x.period_multiple if x.periodic else 'no'}"
               f" | {x.figures['class']} | {x.figures['peak_force_N']:.4g} | "
-              f"{x.figures['contact_fraction']:.3f} |" for x in sweeps
+              f"{x.figures['contact_fraction']:.3f} |{acc(x.figures)}" for x in sweeps
               if x.direction != "start-up"]
     lines += ["", "## Orbits", "", "| branch | p | stable | max mu | class | peak load [N] | "
               "RMS load [N] | contact fraction | max S/B0 | housing accel [m/s^2] |",
