@@ -100,6 +100,16 @@ def stale_reason(modes_path: Path, request) -> Optional[str]:
     return f"it was made with other {', '.join(changed)}" if changed else None
 
 
+def recompute_reason(modes_path: Path, request, force: bool = False) -> Optional[str]:
+    """Why the modes are to be computed (None: the file is current and not forced): the
+    file's own fault first, so that a forced run with no modes file says so rather than
+    "asked to recompute"."""
+    reason = stale_reason(modes_path, request)
+    if reason is None and force:
+        return "asked to recompute"
+    return reason
+
+
 def ensure_modes(request, modes_path: Path, say: Callable[[str], None] = log.info,
                  progress=None, force: bool = False):
     """Read the modes file if it is current; otherwise compute and write it, and say why.
@@ -112,7 +122,7 @@ def ensure_modes(request, modes_path: Path, say: Callable[[str], None] = log.inf
     from housing.modes_file import read_modes, write_modes
 
     modes_path = Path(modes_path)
-    reason = "asked to recompute" if force else stale_reason(modes_path, request)
+    reason = recompute_reason(modes_path, request, force)
     if reason is None:
         return read_modes(modes_path), None
     say(f"computing housing modes into {modes_path}: {reason}")

@@ -78,6 +78,23 @@ def test_failing_run_stops_clearly_and_keeps_results(tmp_path):
         assert len(t) >= 1 and np.all(np.isfinite(f["bevel_S_m"][()]))
 
 
+def test_a_run_stopped_before_its_steady_window_reports_no_steady_figures(tmp_path):
+    """Issue 18: a run that failed after a few ms reported its start-up peak as
+    steady_impact_force_N (the 0.5 s steady window is longer than the run). It now reports
+    none, and says why; the peak is still the whole run's."""
+    scene = short("grinder-rigid", 0.05, max_iterations=1, max_halvings=0, rtol=1e-12)
+    with pytest.raises(GearsRunError):
+        run_scene(scene, tmp_path)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["t_end_s"] < summary["steady_window_s"]
+    assert summary["steady_impact_force_N"] is None
+    assert summary["steady_contact_time_fraction"] is None
+    assert "no steady figures" in summary["steady_note"]
+    with h5py.File(tmp_path / "result.h5") as f:
+        force = np.abs(f["bevel_impact_force_N"][()])
+    assert summary["peak_impact_force_N"] == pytest.approx(force.max(), rel=1e-12)
+
+
 def test_builtin_scenes_are_addressable_by_name_and_path():
     """`gears run grinder` style: built-in names resolve to the shipped files."""
     path = resolve_scene_path("gear-pair")

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from coupling.run.files import written
+
 
 def _pyplot():
     import matplotlib
@@ -116,14 +118,15 @@ def write_plots(result, gears_B0: dict, out_dir: Path, zoom=None) -> list[Path]:
     """All the run's plots as PNG files in ``out_dir``; returns their paths."""
     plt = _pyplot()
     out_dir = Path(out_dir)
-    written = []
+    saved = []
 
     def save(fig, name):
         path = out_dir / name
         fig.tight_layout()
-        fig.savefig(path)
+        with written(path) as tmp:
+            fig.savefig(tmp, format="png")
         plt.close(fig)
-        written.append(path)
+        saved.append(path)
 
     save(plot_speeds(result), "speeds.png")
     for gear, B0 in gears_B0.items():
@@ -149,4 +152,4 @@ def write_plots(result, gears_B0: dict, out_dir: Path, zoom=None) -> list[Path]:
             save(plot_signal(result, name, "Axial displacement (um)",
                              f"Axial displacement at bearing {name[8:-10]}", zoom, 1e6),
                  f"{name[:-2]}.png")
-    return written
+    return saved

@@ -19,13 +19,13 @@ For the ParaView export of a run (coupling.run.paraview) the file may also hold:
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from coupling.run.files import write_json, written
 from rotor.sampling import due
 
 UNITS = (("_rad_per_s2", "rad/s^2"), ("_rad_per_s", "rad/s"), ("_m_per_s2", "m/s^2"),
@@ -136,6 +136,11 @@ class Recorder:
 
 
 def write_h5(result: Result, path: Path) -> None:
+    with written(path) as tmp:
+        _write_h5(result, tmp)
+
+
+def _write_h5(result: Result, path: Path) -> None:
     import h5py
 
     with h5py.File(path, "w") as f:
@@ -226,6 +231,12 @@ def summarize(result: Result, stats, steady_window_s: float = 0.5) -> dict:
     if len(t) == 0:
         return out
     steady = t >= t[-1] - steady_window_s
+    # A run that stopped (failed or interrupted) before a whole steady window has no
+    # steady state to report: its "steady" figures would be the start-up's.
+    no_steady = stats.status != "ok" and t[-1] - t[0] < steady_window_s
+    if no_steady:
+        out["steady_note"] = (f"the run stopped at t = {t[-1]:.6g} s, within its first "
+                              f"steady window ({steady_window_s:g} s): no steady figures")
     for name in result.gear_names():
         f = result.signals[f"{name}_impact_force_N"]
         pattern = contact_pattern(t, f)
@@ -252,9 +263,13 @@ def summarize(result: Result, stats, steady_window_s: float = 0.5) -> dict:
     for k, v in result.signals.items():
         if k.startswith("speed_"):
             out[f"final_{k}"] = float(v[-1])
+    if no_steady:
+        out.update({k: None for k in out if "steady_" in k and k not in
+                    ("steady_window_s", "steady_note")})
+        out.update({k: None for k in out if k.startswith("max_housing_")})
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
             for k, v in out.items()}
 
 
 def write_summary(summary: dict, path: Path) -> None:
-    path.write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n")
+    write_json(summary, Path(path))

@@ -12,10 +12,13 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from coupling.errors import GearsInputError, GearsRunError
+from coupling.interrupts import GearsInterrupted, from_stop
+from coupling.run.files import SUMMARY, claim_folder
 from coupling.run.results import Recorder, Result, layout_description, summarize, write_h5, write_summary
 from coupling.run.steppers import scene_stepper
 from coupling.scene.build import build_rotor
 from coupling.scene.spec import Scene
+from rotor import stop
 from rotor.integrators import IntegrationError, integrate
 
 log = logging.getLogger(__name__)
@@ -131,13 +134,16 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
             recorder = NativeRecorder(model)
             stats = recorder.run(plan, t_end or sv.t_end_s, dt or sv.dt_s, sv.max_halvings,
                                  scene.output, progress)
-    except IntegrationError as exc:
-        meta = {"scene": scene.name, "status": "failed", "engine": engine_name(plan),
-                **gear_meta(model)}
+    except (IntegrationError, stop.Interrupted) as exc:
+        interrupted = isinstance(exc, stop.Interrupted)
+        meta = {"scene": scene.name, "status": "interrupted" if interrupted else "failed",
+                "engine": engine_name(plan), **gear_meta(model)}
         if modes_file is not None:
             meta["modes_file"] = str(Path(modes_file).resolve())
         result = recorder.result(meta)
         result.modes = modes
+        if interrupted:
+            raise from_stop(exc, scene.name, partial=(result, exc.stats)) from None
         raise GearsRunError(f"{scene.name}: the run stopped at t = {exc.t:.6g} s: {exc}",
                             partial=(result, exc.stats)) from None
     meta = {"scene": scene.name, "status": "ok", "engine": engine_name(plan),
@@ -186,7 +192,7 @@ class NativeRecorder:
         try:
             self.recording, stats = plan.run(t_end, dt, max_halvings, output.sample_interval_s,
                                              output.state_interval_s, progress=progress)
-        except IntegrationError as exc:
+        except (IntegrationError, stop.Interrupted) as exc:
             self.recording = exc.recording
             raise
         return stats
@@ -209,6 +215,10 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
         (out_dir / ".gears-write-test").unlink()
     except OSError as exc:
         raise GearsInputError(f"{out_dir}: expected a folder GEARS can write to ({exc})") from None
+    earlier = [n for n in claim_folder(out_dir, scene.name) if n != SUMMARY]
+    if earlier:
+        say(f"{out_dir}: an earlier run's {len(earlier)} result files removed; this run's "
+            "replace them")
     failure = None
     try:
         result, stats = simulate(scene, progress, cache_dir=out_dir, say=say, engine=engine)
@@ -226,8 +236,9 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
         from coupling.experiment.run_pickups import add_seen_S
 
         add_seen_S(scene, result)
+    if isinstance(failure, GearsInterrupted):
+        summary["interrupted_by"] = stop.requested() or "a signal"
     write_h5(result, files[0])
-    write_summary(summary, files[1])
     if (scene.output.plots if plots is None else plots) and len(result.t) > 1:
         from coupling.run.plots import write_plots
 
@@ -250,6 +261,10 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
         from coupling.experiment.run_pickups import write_run_pickups
 
         files += write_run_pickups(scene, result, out_dir, say)
+    # The summary last, listing the files beside it: the next run in this folder removes
+    # exactly those (coupling/run/files.py).
+    summary["files"] = sorted({Path(f).name for f in files})
+    write_summary(summary, files[1])
     if failure is not None:
         failure.partial = RunOutput(result, summary, files)
         raise failure

@@ -11,12 +11,15 @@ rule; the residual E(t) - E(0) - W(t) is zero for an exact solution.
 """
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
+
+from .. import stop
 
 
 #: A run whose mechanical energy exceeds this multiple of its budget (initial energy plus
@@ -183,7 +186,8 @@ def integrate(model, stepper, t_end: float, dt: float, q0=None, v0=None, t0: flo
     with ``info = None``). ``progress(t, stats)`` is called about every
     ``progress_every_s`` seconds of wall time. Raises :class:`IntegrationError` with the time
     and reason when a step fails even after ``max_halvings`` halvings; ``stats`` up to then
-    is attached as ``.stats``.
+    is attached as ``.stats``. A stop request (rotor.stop) raises :class:`rotor.stop.Interrupted`
+    after the step in progress, with ``stats`` attached the same way.
     """
     if q0 is None or v0 is None:
         q0, v0 = model.initial_state()
@@ -195,12 +199,15 @@ def integrate(model, stepper, t_end: float, dt: float, q0=None, v0=None, t0: flo
     # Whole steps of the nominal dt (so that factorizations are reused), and a shorter
     # last step if t_end is not a multiple of dt.
     n_steps = int(math.floor((t_end - t0) / dt * (1 + 1e-12)))
-    steps = [dt] * n_steps
-    if t_end - (t0 + n_steps * dt) > 1e-9 * dt:
-        steps.append(t_end - (t0 + n_steps * dt))
+    last_h = t_end - (t0 + n_steps * dt)
+    # A generator, not a list: the step count is checked before a run starts
+    # (coupling/run/limits.py), but the loop itself must not set memory aside per step.
+    steps = itertools.chain(itertools.repeat(dt, n_steps),
+                            [last_h] if last_h > 1e-9 * dt else [])
     wall0 = last_report = time.perf_counter()
     try:
         for k, h in enumerate(steps, start=1):
+            stop.check(s.t)
             t1 = t0 + k * dt if k <= n_steps else t_end
             info = StepInfo()
             s_new = _advance(stepper, s, h, max_halvings, 0, info)
@@ -228,6 +235,10 @@ def integrate(model, stepper, t_end: float, dt: float, q0=None, v0=None, t0: flo
                 progress(s.t, stats)
     except IntegrationError as exc:
         stats.status, stats.message = "failed", str(exc)
+        exc.stats = stats
+        raise
+    except stop.Interrupted as exc:
+        stats.status, stats.message = "interrupted", str(exc)
         exc.stats = stats
         raise
     finally:

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..integrators.base import (ENERGY_GAIN_LIMIT, IntegrationError, RunStats, initial_state,
                                 non_finite_energy, non_finite_state, step_failed, unstable)
+from .. import stop
 from ..integrators.newton import diverged, no_convergence, no_regime
 from ..sampling import max_samples
 from .library import ABI_VERSION, GkSpec, GkStatus, NativeUnsupported, load
@@ -84,7 +85,13 @@ def _run(plan, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0,
                   **{k: _ptr(a) for k, a in init.items()})
     for name in _PLAN_ARRAYS:
         setattr(spec, name, _ptr(plan.arrays.get(name)))
-    status, stats = _drive(lib, spec, progress, progress_every_s)
+    status, stats, stopped = _drive(lib, spec, progress, progress_every_s)
+    if stopped is not None:
+        # The results up to the last completed step, as the Python loop leaves them.
+        recording, stats = _recording(plan, status, stats, out)
+        stats.status, stats.message = "interrupted", str(stopped)
+        stopped.stats, stopped.recording = stats, recording
+        raise stopped
     return _result(plan, status, stats, out)
 
 
@@ -98,7 +105,9 @@ def _output(n_signals: int, n: int, n_calls: int, span: float, sample_interval: 
 
 def _drive(lib, spec: GkSpec, progress, progress_every_s: float):
     """Create the kernel's run and advance it in wall-time budgets, reporting progress
-    between them; (the last status, the statistics)."""
+    and looking for a stop request (rotor.stop) between them; (the last status, the
+    statistics, the Interrupted to raise or None). The kernel returns after the step in
+    progress when its budget (at most 0.5 s) is spent, so a stop waits at most that."""
     err = ctypes.create_string_buffer(512)
     handle = lib.gk_create(ctypes.byref(spec), err, len(err))
     if not handle:
@@ -107,11 +116,17 @@ def _drive(lib, spec: GkSpec, progress, progress_every_s: float):
     stats = RunStats()
     wall0 = last_report = time.perf_counter()
     budget = max(0.05, min(progress_every_s, 0.5))
+    stopped = None
     try:
         while True:
             state = lib.gk_run(handle, budget, ctypes.byref(status))
             _fill_stats(stats, status)
             if state != 0:
+                break
+            try:
+                stop.check(status.t)
+            except stop.Interrupted as exc:
+                stopped = exc
                 break
             now = time.perf_counter()
             if progress is not None and now - last_report > progress_every_s:
@@ -122,12 +137,24 @@ def _drive(lib, spec: GkSpec, progress, progress_every_s: float):
         lib.gk_destroy(handle)
     if status.state == 3:
         raise RuntimeError("the native kernel failed internally")
-    return status, stats
+    return status, stats, stopped
 
 
 def _result(plan, status: GkStatus, stats: RunStats, out: _Output):
     """(the Recording, the statistics), or the IntegrationError of a run that stopped with
     both attached."""
+    recording, stats = _recording(plan, status, stats, out)
+    if status.state == 2:
+        exc = _failure(status, plan.max_iterations)
+        stats.status, stats.message = "failed", str(exc)
+        exc.stats = stats
+        exc.recording = recording
+        raise exc
+    return recording, stats
+
+
+def _recording(plan, status: GkStatus, stats: RunStats, out: _Output):
+    """(the Recording of what the kernel wrote so far, the statistics)."""
     ns, nq = int(status.n_samples), int(status.n_states)
     # Views of the kernel's buffers (no copies: the recording is the only memory a long run
     # grows by).
@@ -137,12 +164,6 @@ def _result(plan, status: GkStatus, stats: RunStats, out: _Output):
     stats.extra["native_linear_solver"] = plan.solver
     if status.dense_fallbacks:
         stats.extra["native_dense_fallbacks"] = int(status.dense_fallbacks)
-    if status.state == 2:
-        exc = _failure(status, plan.max_iterations)
-        stats.status, stats.message = "failed", str(exc)
-        exc.stats = stats
-        exc.recording = recording
-        raise exc
     return recording, stats
 
 

@@ -21,6 +21,7 @@ from typing import Optional
 import numpy as np
 from scipy.linalg import lu_factor, lu_solve
 
+from .. import stop
 from ..integrators.base import StepFailure, initial_state
 from ..integrators.newmark import NewmarkStepper
 from .problem import PeriodicError, PeriodicProblem, holding_forces
@@ -104,6 +105,7 @@ class PeriodMap:
             out.states.append(s.states)
         iterations = 0
         for k in range(N):
+            stop.check(s.t)
             t1 = pb.t0 + (k + 1) * dt
             try:
                 sol = st.newton.solve(st.equations(s, t1 - s.t, forces=forces),
