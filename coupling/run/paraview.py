@@ -19,7 +19,9 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
 import re
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -213,6 +215,22 @@ def _write_frames(out_dir: Path, times, q_at, layout: dict, modes, shapes, rows,
                   say) -> list[Path]:
     """Write the shafts' (and, when ``shapes`` is not None, the housing's) time series
     at the frame ``times`` [s], q from ``q_at``; returns the paths written."""
+    # Written whole or not at all: into a hidden folder beside the final files, then
+    # moved into place (the XDMF names its HDF5 file, so the pair keeps its own names).
+    part = Path(out_dir) / ".paraview.part"
+    shutil.rmtree(part, ignore_errors=True)
+    part.mkdir()
+    try:
+        names = _write_frames_into(part, times, q_at, layout, modes, shapes, rows, say)
+        for name in names:
+            os.replace(part / name, Path(out_dir) / name)
+    finally:
+        shutil.rmtree(part, ignore_errors=True)
+    return [Path(out_dir) / name for name in names]
+
+
+def _write_frames_into(out_dir: Path, times, q_at, layout: dict, modes, shapes, rows,
+                       say) -> list[str]:
     import meshio
 
     points, lines, dofs, frames = _shaft_lines(layout)
@@ -223,13 +241,13 @@ def _write_frames(out_dir: Path, times, q_at, layout: dict, modes, shapes, rows,
     with contextlib.chdir(out_dir), contextlib.ExitStack() as stack:
         shafts = stack.enter_context(meshio.xdmf.TimeSeriesWriter(f"{SHAFTS}.xdmf"))
         shafts.write_points_cells(points, [("line", lines)])
-        files += [out_dir / f"{SHAFTS}.xdmf", out_dir / f"{SHAFTS}.h5"]
+        files += [f"{SHAFTS}.xdmf", f"{SHAFTS}.h5"]
         housing = None
         if shapes is not None:
             housing = stack.enter_context(meshio.xdmf.TimeSeriesWriter(f"{HOUSING}.xdmf"))
             housing.write_points_cells(np.asarray(modes.points, float),
                                        [(modes.cell_type, np.asarray(modes.cells, np.int64))])
-            files = [out_dir / f"{HOUSING}.xdmf", out_dir / f"{HOUSING}.h5"] + files
+            files = [f"{HOUSING}.xdmf", f"{HOUSING}.h5"] + files
         for k, t in enumerate(times):
             q = q_at(t)
             t = float(t)
