@@ -5,7 +5,7 @@ A file is written under a temporary name beside its final one and renamed when c
 half-written file under the final name. A run's folder is claimed before the run starts:
 the files an earlier run listed in its summary.json are removed and summary.json says
 "running", so that a summary.json never describes another run than the files beside it
-(docs/architecture.md, "Output folders").
+(docs/architecture.md, "Stopping and output folders").
 """
 from __future__ import annotations
 
