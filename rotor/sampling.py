@@ -30,3 +30,20 @@ def max_samples(n_calls: int, span: float, interval: float, t_end: float) -> int
     if gap <= 0.0:
         return n_calls
     return int(min(n_calls, math.floor(span / gap) + 2))
+
+
+def step_grid(t_end: float, dt: float, t0: float = 0.0) -> tuple[int, float]:
+    """The time grid both engines step on from ``t0`` to ``t_end`` [s] at ``dt`` [s]: the
+    number of whole steps of dt, and the shorter last step to t_end [s] (0 when t_end is a
+    multiple of dt within round-off), as rotor/integrators/base.py ``integrate`` and
+    rotor/native/run.py take them."""
+    n_steps = int(math.floor((t_end - t0) / dt * (1 + 1e-12)))
+    last_h = t_end - (t0 + n_steps * dt)
+    return n_steps, (last_h if last_h > 1e-9 * dt else 0.0)
+
+
+def recorder_calls(t_end: float, dt: float, t0: float = 0.0) -> int:
+    """How many times a run's recorder is called: once at the initial state and after every
+    step of :func:`step_grid`."""
+    n_steps, last_h = step_grid(t_end, dt, t0)
+    return n_steps + (1 if last_h > 0.0 else 0) + 1
