@@ -20,6 +20,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from rotor import stop
 from rotor.periodic.continuation import Settings, continue_branch
 from rotor.periodic.floquet import floquet
 from rotor.periodic.problem import PeriodicError
@@ -102,6 +103,25 @@ def run_response(scene, settings: ResponseSettings, out_dir: Path, modes=None,
                   time.time() - t_start)
     cont = Settings(p_min=s.p_min, p_max=s.p_max, ds=s.ds_max / 4, ds_max=s.ds_max,
                     max_points=s.max_points)
+    try:
+        _follow(fam, pb, s, sweeps, scale, cont, gear, branches, say,
+                lambda: write_outputs(out_dir, scene, s, fam, pb, gear, branches,
+                                      sweeps + runups, time.time() - t_start))
+    except stop.Interrupted:
+        # Stopped by a signal: the files hold the sweeps and the branches finished so far.
+        write_outputs(out_dir, scene, s, fam, pb, gear, branches, sweeps + runups,
+                      time.time() - t_start)
+        raise
+    summary = write_outputs(out_dir, scene, s, fam, pb, gear, branches, sweeps + runups,
+                            time.time() - t_start)
+    say(f"gears study response: wrote {out_dir}/branches.csv, branches.png, sections.png, "
+        f"orbits.h5, sweeps.csv, report.md ({summary['wall_s']:.0f} s)")
+    return summary
+
+
+def _follow(fam, pb, s, sweeps, scale, cont, gear, branches, say, write):
+    """Shoot from each seed and continue the new orbits both ways, appending to
+    ``branches`` and calling ``write()`` after each."""
     for name, p_seed, (q0, v0) in _seeds(fam, pb, s, sweeps, say):
         if len(branches) >= s.max_branches:
             break
@@ -133,13 +153,7 @@ def run_response(scene, settings: ResponseSettings, out_dir: Path, modes=None,
                                _B0(pt.orbit.problem.model, gear))[0] for pt in br.points]
         branches.append(br)
         # The files so far after every branch: a long study stopped keeps what it found.
-        write_outputs(out_dir, scene, s, fam, pb, gear, branches, sweeps + runups,
-                      time.time() - t_start)
-    summary = write_outputs(out_dir, scene, s, fam, pb, gear, branches, sweeps + runups,
-                            time.time() - t_start)
-    say(f"gears study response: wrote {out_dir}/branches.csv, branches.png, sections.png, "
-        f"orbits.h5, sweeps.csv, report.md ({summary['wall_s']:.0f} s)")
-    return summary
+        write()
 
 
 def _gear(model):
