@@ -306,3 +306,18 @@ def test_available_memory_from_meminfo_within_a_cgroup_limit_or_a_fallback(tmp_p
 def test_sizes_in_words():
     assert [limits.nbytes(x) for x in (512, 1536, 2.09 * GIB, 8 * (14 * (10 ** 11 + 1)))] == [
         "512 B", "1.5 KiB", "2.09 GiB", "10.2 TiB"]
+
+
+def test_a_refused_run_leaves_its_output_folder_as_it_was(tmp_path):
+    """`gears run` on the issue's 1000 s at 1e-8 s: refused (GearsInputError, exit 2)
+    before any work and before the folder is claimed, so an earlier run's files stay."""
+    from coupling.scene.load import load_scene as load
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text('{"status": "ok"}')
+    (out / "result.h5").write_bytes(b"earlier")
+    with pytest.raises(GearsInputError, match="solver.dt_s"):
+        run_scene(load(str(gear_pair(tmp_path, 1000.0, 1e-8))), out)
+    assert (out / "summary.json").read_text() == '{"status": "ok"}'
+    assert (out / "result.h5").read_bytes() == b"earlier"

@@ -14,6 +14,7 @@ from typing import Callable, Optional
 from coupling.errors import GearsInputError, GearsRunError
 from coupling.interrupts import GearsInterrupted, from_stop
 from coupling.run.files import SUMMARY, claim_folder
+from coupling.run.limits import check_run_limits
 from coupling.run.results import Recorder, Result, layout_description, summarize, write_h5, write_summary
 from coupling.run.steppers import scene_stepper
 from coupling.scene.build import build_rotor
@@ -98,14 +99,17 @@ def housing_modes(scene: Scene, cache_dir: Path, say: Callable[[str], None] = te
 
 def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[float] = None,
              dt: Optional[float] = None, modes=None, cache_dir: Optional[Path] = None,
-             say: Callable[[str], None] = tell, engine: str = "python"):
+             say: Callable[[str], None] = tell, engine: str = "python",
+             paraview: bool = False, before_run: Optional[Callable[[], None]] = None):
     """Integrate a scene. Returns (result, stats); a failure raises GearsRunError with the
     partial (result, stats) attached.
 
     ``engine``: 'python' (the reference), or 'native' / 'auto' (the compiled kernel when it
     is built and runs this scene, else Python, saying why), or 'native-exact' (the kernel
     with numpy's arithmetic: bit for bit the Python run, slower); ``result.meta["engine"]``
-    says which ran.
+    says which ran. Its size is checked first (coupling.run.limits; ``paraview``: count the
+    ParaView files the caller will write too): GearsInputError when it does not fit.
+    ``before_run()`` is called once the run has passed its checks, before the first step.
 
     A scene with [housing] runs coupled to its modal housing: ``modes`` (ModesData) if
     given, else the modes file cached in ``cache_dir`` (default ``results/<scene>``),
@@ -123,6 +127,13 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
     sv = scene.solver
     plan = native_plan(scene, model, dt or sv.dt_s, say, exact=engine == "native-exact") \
         if engine != "python" else None
+    # Before any step: a run the machine cannot hold is refused now, not after hours
+    # (coupling/run/limits.py, docs/limits.md).
+    check_run_limits(scene, model, engine=engine_name(plan), modes=modes,
+                     t_end_s=t_end or sv.t_end_s, dt_s=dt or sv.dt_s, paraview=paraview,
+                     out_dir=cache_dir)
+    if before_run is not None:
+        before_run()
     try:
         if plan is None:
             stepper = scene_stepper(scene, model)
@@ -215,13 +226,16 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
         (out_dir / ".gears-write-test").unlink()
     except OSError as exc:
         raise GearsInputError(f"{out_dir}: expected a folder GEARS can write to ({exc})") from None
-    earlier = [n for n in claim_folder(out_dir, scene.name) if n != SUMMARY]
-    if earlier:
-        say(f"{out_dir}: an earlier run's {len(earlier)} result files removed; this run's "
-            "replace them")
+    def claim():
+        # Only once the run has passed its checks: a refused run leaves the folder as it was.
+        earlier = [n for n in claim_folder(out_dir, scene.name) if n != SUMMARY]
+        if earlier:
+            say(f"{out_dir}: an earlier run's {len(earlier)} result files removed; this "
+                "run's replace them")
     failure = None
     try:
-        result, stats = simulate(scene, progress, cache_dir=out_dir, say=say, engine=engine)
+        result, stats = simulate(scene, progress, cache_dir=out_dir, say=say, engine=engine,
+                                 paraview=scene.output.paraview, before_run=claim)
     except GearsRunError as exc:
         failure = exc
         result, stats = exc.partial
