@@ -277,6 +277,11 @@ def _report(summary, rows, sweeps, s, scene) -> str:
     lines += [f"| {r['branch']} | {r['p']:.6g} | {'yes' if r['stable'] else 'no'} | "
               f"{r['max_multiplier']:.4f} | {r['class']} | {r['peak_force_N']:.4g} | "
               f"{r['rms_force_N']:.4g} | {r['contact_fraction']:.3f} | {r['S_max_over_B0']:.3f} | "
-              f"{r['housing_accel_peak_m_per_s2'] if r['housing_accel_peak_m_per_s2'] != '' else '-'} |"
+              f"{_g4(r['housing_accel_peak_m_per_s2'])} |"
               for r in rows]
     return "\n".join(lines) + "\n"
+
+
+def _g4(x) -> str:
+    """A figure to 4 digits, '-' when there is none."""
+    return "-" if x in ("", None) else f"{float(x):.4g}"
