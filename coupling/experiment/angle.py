@@ -202,6 +202,10 @@ def pickup_angle(t, u, teeth: int, name: str = "pickup", say=None,
     return out
 
 
+#: The largest |u| [V] and |t| [s] taken as measured: their squares stay finite.
+MAGNITUDE_LIMIT = 1e150
+
+
 def _checked_signal(t, u, name: str):
     """``t`` [s] and ``u`` [V] as float arrays, or a GearsInputError naming ``name``:
     at least 16 samples, finite, at increasing times."""
@@ -215,6 +219,14 @@ def _checked_signal(t, u, name: str):
     if bad.any():
         raise GearsInputError(f"{name}: the signal is not a number at t = "
                               f"{t[np.argmax(bad)]:.6g} s ({int(bad.sum())} samples)")
+    # The phase fit squares the signal and the times: beyond this, squares overflow (a
+    # damaged value, not a voltage; a raw 32-bit WAV count is below 2.2e9).
+    huge = (np.abs(u) > MAGNITUDE_LIMIT) | (np.abs(t) > MAGNITUDE_LIMIT)
+    if huge.any():
+        i = int(np.argmax(huge))
+        raise GearsInputError(f"{name}: sample {i} (t = {t[i]:.6g} s, u = {u[i]:.6g}): "
+                              f"expected times and values below {MAGNITUDE_LIMIT:.0e} in "
+                              "magnitude (a damaged value?)")
     return t, u
 
 

@@ -48,6 +48,14 @@ class MeshInfo:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise GearsInputError(f"{where}: expected {name} > 0 [m], got {v!r}")
+        B0 = self.backlash_m
+        if B0 is not None and not (isinstance(B0, (int, float)) and not isinstance(B0, bool)
+                                   and np.isfinite(B0) and B0 >= 0):
+            raise GearsInputError(f"{where}: expected backlash_m >= 0 [m] or none, got "
+                                  f"{str(B0)[:40]!r}")
+        if not isinstance(self.gear, str):
+            raise GearsInputError(f"{where}: expected gear the name of a gear mesh, got "
+                                  f"{str(self.gear)[:40]!r}")
 
 
 def mesh_info_from_scene(scene, gear: str | None = None) -> MeshInfo:
@@ -75,7 +83,9 @@ def mesh_info_from_json(path: Path) -> MeshInfo:
         info = MeshInfo(int(d["pinion_teeth"]), int(d["gear_teeth"]),
                         float(d["pinion_radius_m"]), float(d["gear_radius_m"]),
                         d.get("backlash_m"), d.get("gear", ""))
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, OverflowError, RecursionError) as exc:
+        # OverflowError: a count of 1e999 (JSON's infinity); RecursionError: JSON nested
+        # deeper than Python's parser goes.
         raise GearsInputError(f"{path}: expected the pickups description written by "
                               f"`gears run` (pinion_teeth, gear_teeth, pinion_radius_m, "
                               f"gear_radius_m): {exc}") from None

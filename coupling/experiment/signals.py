@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 
 from coupling.errors import GearsInputError
+from coupling.experiment.wav_file import read_wav
 
 
 def write_signals(signals: dict, path) -> None:
@@ -45,6 +46,29 @@ def _delimiter(line: str) -> str | None:
     return best if counts[best] else None
 
 
+def _row_fault(lines: list[str], delimiter: str | None, names: list[str]) -> str | None:
+    """Where NumPy refused the rows, in the file's terms: the first line (from 1, the
+    header's line 1) whose count of values is not the header's, or whose value is no
+    number; None when neither (NumPy's own reason is then shown). NumPy's message counts
+    rows without the header and hints at its own ``usecols``, no option of gears."""
+    for number, line in enumerate(lines[1:], start=2):
+        text = line.split("#", 1)[0]               # what loadtxt reads: no comment
+        if not text.strip():
+            continue                               # blank lines are skipped
+        values = text.split(delimiter)
+        if len(values) != len(names):
+            return (f"line {number}: expected {len(names)} values (the header's columns: "
+                    f"{', '.join(names)}), found {len(values)}")
+        for name, value in zip(names, values):
+            try:
+                float(value.replace("_", "?"))     # NumPy reads no 1_000, Python would
+            except ValueError:
+                found = repr(value.strip()[:40]) if value.strip() else "an empty field"
+                return (f"line {number}, column {name!r}: expected CSV with a header line "
+                        f"and numbers, found {found}")
+    return None
+
+
 def read_signals(path, columns=None, channels=None) -> dict:
     """A pickup file: CSV with a header or a WAV file at its sample rate; returns the
     channels under the names of ``ROLES`` (time [s], the two pickups [V], the
@@ -68,13 +92,7 @@ def read_signals(path, columns=None, channels=None) -> dict:
                                              "give channels" if wav else "channels number a "
                                              "WAV file's channels: for a CSV give columns"))
     if wav:
-        from scipy.io import wavfile
-
-        try:
-            rate, data = wavfile.read(path)
-        except (ValueError, OSError) as exc:
-            raise GearsInputError(f"{path}: expected a WAV file ({exc})") from None
-        data = np.asarray(data, float).reshape(len(data), -1)
+        rate, data = read_wav(path)
         if data.shape[1] < 2 or len(data) < 16:
             raise GearsInputError(f"{path}: expected at least 2 channels (pinion, gear) and "
                                   f"16 samples, found {data.shape[1]} and {len(data)}")
@@ -91,20 +109,27 @@ def read_signals(path, columns=None, channels=None) -> dict:
         raise GearsInputError(f"{path}: columns {wanted}: expected 3 or 4 names (time, "
                               "pinion, gear[, accelerometer])")
     try:
-        lines = path.read_text(encoding="utf-8-sig").splitlines()    # a BOM is no name
-        delimiter = _delimiter(lines[1] if len(lines) > 1 else lines[0]) if lines else ","
-        names = [n.strip() for n in lines[0].split(delimiter)] if lines else []
+        text = path.read_text(encoding="utf-8-sig")          # a BOM is no name
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GearsInputError(f"{path}: expected a CSV text file in UTF-8 ({exc})") from None
+    # Lines as NumPy reads them (universal newlines), so that their numbers agree.
+    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    first = next((line for line in lines[1:] if line.strip()), lines[0])   # of numbers
+    delimiter = _delimiter(first)
+    names = [n.strip() for n in lines[0].split(delimiter)]
+    try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)      # no rows: said below
             data = np.loadtxt(path, delimiter=delimiter, skiprows=1, ndmin=2,
                               encoding="utf-8-sig")
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise GearsInputError(f"{path}: expected CSV with a header line and numbers ({exc})") \
-            from None
+    except ValueError as exc:
+        raise GearsInputError(f"{path}: " + (_row_fault(lines, delimiter, names) or
+                                             "expected CSV with a header line and numbers "
+                                             f"({exc})")) from None
     for need in wanted:
         if need not in names:
             raise GearsInputError(f"{path}: expected a column {need!r} in the header line "
-                                  f"(it has {', '.join(names) or 'none'})")
+                                  f"(it has {', '.join(n for n in names if n) or 'none'})")
     if data.shape[0] < 16 or data.shape[1] != len(names):
         raise GearsInputError(f"{path}: expected at least 16 rows of {len(names)} numbers "
                               f"(the header's columns), found {data.shape[0]} rows of "
