@@ -6,21 +6,21 @@ from pathlib import Path
 from coupling.cli.common import say
 from coupling.errors import GearsInputError
 
+#: What h5py raises for a damaged HDF5 file: HDF5's errors (OSError, KeyError,
+#: RuntimeError) and data types it cannot map (TypeError, ValueError).
+_H5_DAMAGE = (OSError, KeyError, RuntimeError, TypeError, ValueError)
+
 
 def cmd_export(args) -> int:
     if args.what == "run":
         return _export_run(args)
     from housing.export import export_modes_xdmf
-    from housing.modes_file import ModesFileError, read_modes
 
     if args.frame_interval_s is not None or args.window_s is not None:
         raise GearsInputError("gears export modes: --frame-interval-s and --window-s are "
                               "for `gears export run`")
     args.output = args.output or "paraview"
-    try:
-        data = read_modes(args.modes)
-    except ModesFileError as exc:
-        raise GearsInputError(str(exc)) from None
+    data = _user_modes(args.modes)
     if (Path(args.output) / "modes.h5").resolve() == Path(args.modes).resolve():
         raise GearsInputError(f"{args.output}: expected another folder than the modes "
                               "file's own: the export writes modes.xdmf with modes.h5 beside it")
@@ -42,7 +42,7 @@ def _export_run(args) -> int:
         raise GearsInputError(f"{run_dir}: expected a run's output folder with result.h5")
     try:
         result = read_h5(h5)
-    except OSError as exc:
+    except _H5_DAMAGE as exc:
         raise GearsInputError(f"{h5}: not a readable result file ({exc})") from None
     modes = None
     if len(modal_dofs(result.layout.get("dof_names", []))[0]):
@@ -60,8 +60,6 @@ def _export_run(args) -> int:
 def _run_modes(result, h5: Path):
     """The modes file a housed run names in its ``modes_file`` attribute (a relative path
     is taken from the result's folder, then from here)."""
-    from housing.modes_file import ModesFileError, read_modes
-
     name = result.meta.get("modes_file")
     if not name:
         raise GearsInputError(f"{h5}: modes_file: expected the path of the run's housing "
@@ -71,8 +69,21 @@ def _run_modes(result, h5: Path):
     found = next((c for c in candidates if c.is_file()), None)
     if found is None:
         raise GearsInputError(f"{h5}: modes_file: the run's modes file {name} is missing")
+    return _user_modes(found)
+
+
+def _user_modes(path):
+    """A modes file the user named: read once in a child process first, so that a damaged
+    file is exit 2 with its name even where it crashes the HDF5 library
+    (housing.modes_file.check_modes_file), then here."""
+    from housing.modes_file import ModesFileError, check_modes_file, read_modes
+
+    if not Path(path).is_file():
+        raise GearsInputError(f"{path}: no such file; expected a GEARS modes file (HDF5, "
+                              "as `gears modes` writes it)")
     try:
-        return read_modes(found)
+        check_modes_file(path)
+        return read_modes(path)
     except ModesFileError as exc:
         raise GearsInputError(str(exc)) from None
 

@@ -17,6 +17,10 @@ from coupling.run.results import read_h5
 
 _MEASURED_WHAT = "a measured.h5 written by `gears measure`"
 
+#: What h5py raises for a damaged HDF5 file: HDF5's errors (OSError, KeyError,
+#: RuntimeError) and data types it cannot map (TypeError, ValueError).
+_H5_DAMAGE = (OSError, KeyError, RuntimeError, TypeError, ValueError)
+
 
 @dataclass(frozen=True)
 class Measured:
@@ -46,7 +50,7 @@ def _locate(path, file_name: str, what: str) -> Path:
 def _read_result(path: Path):
     try:
         result = read_h5(path)
-    except OSError as exc:
+    except _H5_DAMAGE as exc:
         raise GearsInputError(f"{path}: expected an HDF5 result written by `gears run` "
                               f"({exc})") from None
     if "time_s" not in result.signals or len(result.signals["time_s"]) < 2:
@@ -74,13 +78,16 @@ def _text(value) -> str:
 
 
 def _read_measured(path: Path) -> Measured:
+    try:
+        return _read_measured_file(path)
+    except _H5_DAMAGE as exc:        # our own GearsInputErrors are none of these
+        raise GearsInputError(f"{path}: expected {_MEASURED_WHAT} ({exc})") from None
+
+
+def _read_measured_file(path: Path) -> Measured:
     import h5py
 
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise GearsInputError(f"{path}: expected {_MEASURED_WHAT} ({exc})") from None
-    with f:
+    with h5py.File(path, "r") as f:
         def dataset(name, required=True, n=None):
             if name not in f or not isinstance(f[name], h5py.Dataset):
                 if required:
@@ -112,12 +119,19 @@ def _read_measured(path: Path) -> Measured:
 
 def _backlash(backlash_m, result, gear: str, measured: Measured, sim_path: Path) -> float:
     """B0 [m]: the argument, else the result's attribute, else the measurement's."""
-    for value in (backlash_m, result.meta.get(f"{gear}_backlash_m"),
-                  measured.attrs.get("backlash_m")):
+    for value, where in ((backlash_m, "--backlash-m"),
+                         (result.meta.get(f"{gear}_backlash_m"),
+                          f"{sim_path}: attribute {gear}_backlash_m"),
+                         (measured.attrs.get("backlash_m"),
+                          f"{measured.path}: attribute backlash_m")):
         if value is not None:
-            B0 = float(value)
+            try:
+                B0 = float(value)
+            except (TypeError, ValueError):      # a damaged or hand-made attribute
+                B0 = math.nan
             if not (math.isfinite(B0) and B0 > 0.0):
-                raise GearsInputError(f"backlash B0 = {B0!r} m: expected a positive length [m]")
+                raise GearsInputError(f"{where}: backlash B0 = {_text(value)[:40]}: "
+                                      "expected a positive length [m]")
             return B0
     raise GearsInputError(f"{sim_path}: no attribute {gear}_backlash_m and {measured.path}: "
                           "no attribute backlash_m: expected the backlash B0 [m] (pass "
