@@ -119,12 +119,17 @@ def ensure_modes(request, modes_path: Path, say: Callable[[str], None] = log.inf
     """
     import os
 
-    from housing.modes_file import read_modes, write_modes
+    from housing.modes_file import ModesFileError, read_modes, write_modes
 
     modes_path = Path(modes_path)
     reason = recompute_reason(modes_path, request, force)
     if reason is None:
-        return read_modes(modes_path), None
+        try:
+            return read_modes(modes_path), None
+        except ModesFileError as exc:
+            # A cache whose provenance reads but whose arrays are damaged: computed again,
+            # as a missing or stale one is (the user did not name this file).
+            reason = f"it is damaged ({exc})"
     say(f"computing housing modes into {modes_path}: {reason}")
     try:
         from housing.pipeline import compute_modes

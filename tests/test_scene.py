@@ -222,7 +222,7 @@ BAD = [
     ("float-for-int", _set(("gears", 0, "pinion", "teeth"), 14.0),
      "gears[0].pinion.teeth", ["a whole number", "14.0"]),
     ("bool-for-number", _set(("disks", 0, "mass_kg"), True),
-     "disks[0].mass_kg", ["a number in kg", "True"]),
+     "disks[0].mass_kg", ["a number in kg", "got true"]),
     ("bool-for-int", _set(("gears", 0, "gear", "teeth"), False),
      "gears[0].gear.teeth", ["a whole number"]),
     ("number-for-bool", _set(("motor", "pulsating"), 1),

@@ -26,3 +26,34 @@ def test_a_forced_modes_run_without_a_file_says_there_is_none(tmp_path):
     missing = tmp_path / "modes.h5"
     assert recompute_reason(missing, request, force=True) == "there is no modes file yet"
     assert recompute_reason(missing, request, force=False) == "there is no modes file yet"
+
+
+def test_a_cached_modes_file_with_damaged_arrays_is_computed_again(tmp_path, monkeypatch):
+    """A run's cache whose provenance is current but whose arrays are damaged was an
+    exit-2 error after the readers' checks (issue 18); it is a cache the user did not
+    name, so it is computed again, saying why, as a missing or stale one is."""
+    import dataclasses
+    import json
+
+    import h5py
+
+    import housing.pipeline
+    from coupling.housing_source import ensure_modes
+    from housing.modes_file import write_modes
+    from housing.request import request_provenance
+    from tests.test_reader_faults import block_modes
+
+    request = modes_request(load_scene("grinder"), tmp_path, n_modes=8, mesh_size=0.012)
+    cache = tmp_path / "housing-modes.h5"
+    fresh = dataclasses.replace(block_modes(), provenance=json.loads(json.dumps(
+        request_provenance(request), sort_keys=True)))
+    write_modes(cache, fresh)
+    with h5py.File(cache, "r+") as f:
+        del f["frequencies_hz"]
+        f["frequencies_hz"] = "damaged"
+    said = []
+    monkeypatch.setattr(housing.pipeline, "compute_modes", lambda req, progress=None:
+                        (fresh, None))
+    data, _ = ensure_modes(request, cache, say=said.append)
+    assert said and "it is damaged" in said[0] and str(cache) in said[0]
+    assert data.n_modes == fresh.n_modes
