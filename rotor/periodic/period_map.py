@@ -62,8 +62,8 @@ class PeriodMap:
         M = problem.model.M
         # DOFs without mass (the seats' static corrections) are algebraic in the steps:
         # their acceleration is not a state (the stepper starts and restarts it at zero),
-        # so M^-1 acts on the rows with mass only (docs/periodic.md, "The monodromy
-        # matrix").
+        # so M^-1 acts on the rows with mass only
+        # (docs/periodic.md, "The monodromy matrix").
         self._massive = np.any(M != 0.0, axis=1)
         if not self._massive.any():
             raise PeriodicError("the model has no DOF with mass: nothing in it moves "
