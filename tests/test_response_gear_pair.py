@@ -7,6 +7,8 @@ frequencies (the softening of a contact that opens), and brute-force sweeps on t
 engine jump where the folds are (within one step of a 1 Hz sweep)."""
 from __future__ import annotations
 
+import math
+
 import dataclasses as dc
 
 import numpy as np
@@ -143,3 +145,27 @@ def test_damped_onset_saltation_against_finite_differences_of_solve_ivp():
         missing = np.abs(bare - exact).max()
     assert errors[1] < 0.03 and errors[1] < 0.6 * errors[0]
     assert missing > 0.5
+
+
+@pytest.mark.parametrize("scene", ["gear-pair", "grinder-rigid"])
+def test_damping_ratio_is_that_of_the_two_inertia_torsional_mode(scene):
+    """C_g = 2 zeta sqrt(k m_e) with m_e = 1 / (r_p^2 / J_p + r_g^2 / J_g) (Kahraman and
+    Singh's two-inertia reduction), the inertias counted by hand from the scene's disks and
+    shafts (rho pi d^4 / 32 per unit length) and the pitch radii m z / 2: within 1e-9. The
+    mesh's lateral DOFs are not the mode's (their nodal masses made zeta = 0.1 a C_g of
+    21 N s/m on the grinder instead of 110)."""
+    from coupling.scene.build import build_rotor
+    from coupling.scene.load import load_scene
+    from coupling.studies.response.family import critical_damping
+
+    sc = load_scene(scene)
+    g = sc.gears[0]
+
+    def J(shaft_name):
+        sh = next(s for s in sc.shafts if s.name == shaft_name)
+        own = sh.density_kg_per_m3 * math.pi * sh.diameter_m ** 4 / 32 * sh.length_m
+        return own + sum(d.Ip_kg_m2 for d in sc.disks if d.shaft == shaft_name)
+    r_p, r_g = (g.module_m * x.teeth / 2 for x in (g.pinion, g.gear))
+    m_e = 1.0 / (r_p ** 2 / J(g.pinion.shaft) + r_g ** 2 / J(g.gear.shaft))
+    expected = 2.0 * math.sqrt(g.contact_stiffness_N_per_m * m_e)
+    assert critical_damping(build_rotor(sc), g.name) == pytest.approx(expected, rel=1e-9)

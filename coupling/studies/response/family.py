@@ -5,7 +5,7 @@
 - ``torque`` [N m]: the motor's stall torque T_s (the pulsation's level);
 - ``mesh-damping`` [N s/m]: the contact damping C_g of every gear mesh;
 - ``damping-ratio`` [-]: C_g as a damping ratio of the mesh's relative torsional mode,
-  C_g = 2 zeta sqrt(k m_eff), m_eff = 1 / (w_S M^-1 w_S) (docs/periodic.md);
+  C_g = 2 zeta sqrt(k m_e), 1 / m_e = sum of r_s^2 / J_s over the meshed shafts (docs/periodic.md);
 - ``restitution`` [-]: the Hunt-Crossley law's coefficient of restitution e on every mesh,
   at the mesh's ``restitution_speed_m_per_s`` (RESTITUTION_SPEED when the scene sets none);
   the paper's C_g is then 0;
@@ -68,12 +68,23 @@ def with_parameter(scene, parameter: str, value: float, modes=None):
 
 
 def critical_damping(model, gear: str) -> float:
-    """2 sqrt(k m_eff) [N s/m] of a mesh's relative mode, m_eff = 1 / (w_S M^-1 w_S) [kg]."""
+    """2 sqrt(k m_e) [N s/m] of a mesh's relative torsional mode with rigid shafts (the
+    two-inertia reduction of Kahraman & Singh's model, docs/periodic.md):
+
+        1 / m_e = sum over shafts of a_s^2 / J_s   [1/kg]
+
+    a_s = w_S . r_s [m] the mesh's lever on shaft s (S per radian of the whole shaft turning,
+    the pitch radius), J_s = r_s^T M r_s [kg m^2] the shaft's polar inertia with its disks.
+    The mesh's lateral DOFs are left out: their nodal masses are not the mode's."""
     e = next(x for x in model.nonlinear if getattr(x, "name", None) == gear and hasattr(x, "w_S"))
-    massive = np.any(model.M != 0.0, axis=1)       # the seats' static corrections carry none
-    w = e.w_S[massive]
-    m_eff = 1.0 / (w @ np.linalg.solve(model.M[np.ix_(massive, massive)], w))
-    return 2.0 * math.sqrt(e.k * m_eff)
+    inverse_mass = 0.0
+    for shaft in model.layout.shafts:
+        r = np.zeros(model.n)
+        r[model.layout.shaft_torsion_indices(shaft)] = 1.0
+        lever = e.w_S @ r
+        if lever != 0.0:
+            inverse_mass += lever * lever / (r @ model.M @ r)
+    return 2.0 * math.sqrt(e.k / inverse_mass)
 
 
 def forcing_period(scene) -> float:
