@@ -7,9 +7,8 @@ frequencies (the softening of a contact that opens), and brute-force sweeps on t
 engine jump where the folds are (within one step of a 1 Hz sweep)."""
 from __future__ import annotations
 
-import math
-
 import dataclasses as dc
+import math
 
 import numpy as np
 import pytest
