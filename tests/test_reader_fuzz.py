@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from coupling.errors import GearsInputError, SceneError
+from coupling.errors import GearsInputError, SceneError, SceneWarning
 from coupling.experiment.signals import read_signals
 from coupling.scene.load import builtin_scenes, load_scene
 from coupling.scene.spec import Scene
@@ -31,11 +31,15 @@ from .test_modes_export import block_modes
 from .test_reader_faults import csv_text, data_offset, pickup_samples, wav_bytes
 
 SCALE = float(os.environ.get("GEARS_FUZZ_SCALE", "1"))
+RANDOM = os.environ.get("GEARS_FUZZ_RANDOM", "") not in ("", "0")
 
 
 def fuzz(examples: int):
-    """Hypothesis settings for ``examples`` examples (times the scale), no deadline."""
+    """Hypothesis settings for ``examples`` examples (times the scale), no deadline. The
+    suite's examples are the same on every run (derandomized: CI does not fail at random
+    on a new find); GEARS_FUZZ_RANDOM=1 draws new ones for a hunt."""
     return settings(max_examples=max(1, int(examples * SCALE)), deadline=None,
+                    derandomize=not RANDOM, database=None if not RANDOM else settings().database,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                            HealthCheck.function_scoped_fixture])
 
@@ -45,12 +49,14 @@ def work(tmp_path_factory):
     return tmp_path_factory.mktemp("reader-fuzz")
 
 
-def read_cleanly(read, path, errors=(GearsInputError,)):
-    """``read(path)`` with warnings as errors: its result, or None after an error of the
-    reader's layer that names the file. Anything else fails the test."""
+def read_cleanly(read, path, errors=(GearsInputError,), allowed=()):
+    """``read(path)`` with warnings as errors (but ``allowed`` ones): its result, or None
+    after an error of the reader's layer that names the file. Anything else fails the
+    test."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        warnings.simplefilter("ignore", ResourceWarning)
+        for category in (ResourceWarning, *allowed):
+            warnings.simplefilter("ignore", category)
         try:
             return read(path)
         except errors as exc:
@@ -97,9 +103,9 @@ def test_a_damaged_scene_file_loads_or_is_a_scene_error_naming_it(raw, work):
     """Bytes, not text: invalid UTF-8, a byte-order mark, NUL, a cut inside a character."""
     path = work / "damaged.toml"
     path.write_bytes(raw)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")          # unit warnings are for valid scenes
-        scene = read_cleanly(load_scene, str(path), errors=(SceneError,))
+    # A damaged file that still parses may get a scene's unit warning (a value changed
+    # into the wrong unit's range): that is a valid scene's message, not a fault.
+    scene = read_cleanly(load_scene, str(path), errors=(SceneError,), allowed=(SceneWarning,))
     assert scene is None or isinstance(scene, Scene)
 
 
