@@ -83,7 +83,7 @@ def run(case: str, scheme: str, offset: float, n: int = N, engine: str = "python
                           on_step=on_step)
         t, x = np.array(t), np.array(x)
     else:
-        plan = native.prepare(model, probes=[("x", w, "displacement")], dt=dt,
+        plan = native.prepare(model, scheme=scheme, probes=[("x", w, "displacement")], dt=dt,
                               exact=engine == "native-exact")
         recording, stats = plan.run(t_end, dt, q0=q0, v0=v0)
         t, x = recording.columns["time_s"], recording.columns["x"]
@@ -159,15 +159,17 @@ def test_a_damped_onset_on_a_boundary_stays_within_the_fixed_step_scatter(errors
 
 @pytest.mark.parametrize("engine", ["native", "native-exact"])
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_both_engines_agree_on_the_boundary_cases(case, engine):
-    """The native kernel (Newmark) on every case and offset: the probe within 1e-9 of its
-    peak from the Python engine's, and bit for bit in the exact mode."""
+@pytest.mark.parametrize("scheme", ["newmark", "generalized-alpha"])
+def test_both_engines_agree_on_the_boundary_cases(scheme, case, engine):
+    """The native kernel with each scheme it runs, on every case and offset: the probe
+    within 1e-9 of its peak from the Python engine's, and bit for bit in the exact mode.
+    The damped mesh is held on its surface at offsets -1e-9 and -1e-3."""
     ok, why = native.available()
     if not ok:
         pytest.fail(f"the native kernel is not built: {why}")
     for off in OFFSETS:
-        _, x_py = run(case, "newmark", off)
-        _, x_nat = run(case, "newmark", off, engine=engine)
+        _, x_py = run(case, scheme, off)
+        _, x_nat = run(case, scheme, off, engine=engine)
         assert x_nat.shape == x_py.shape
         err = np.max(np.abs(x_nat - x_py)) / np.max(np.abs(x_py))
         if engine == "native-exact":
@@ -245,16 +247,18 @@ def test_the_round_number_scene_runs_through_its_first_contact(scheme, dt):
 
 
 @pytest.mark.parametrize("engine", ["native", "native-exact"])
-def test_the_round_number_scene_runs_natively_as_in_python(engine):
-    """The same scene (Newmark, dt = 10 us) with the compiled kernel: every recorded signal
-    within 1e-9 of its peak from the Python run, native-exact bit for bit
-    (tests/test_native.py's comparison)."""
+@pytest.mark.parametrize("scheme", ["newmark", "generalized-alpha"])
+def test_the_round_number_scene_runs_natively_as_in_python(scheme, engine):
+    """The same scene (dt = 10 us, each scheme the kernel runs; each holds a step on the
+    contact's surface) with the compiled kernel: every recorded signal within 1e-9 of its
+    peak from the Python run, native-exact bit for bit (tests/test_native.py's
+    comparison)."""
     from coupling.run.simulate import simulate
     from tests.test_native import assert_same_run
 
     if not native.available()[0]:
         pytest.fail(f"the native kernel is not built: {native.available()[1]}")
-    scene = round_number_scene("newmark", 1e-5)
+    scene = round_number_scene(scheme, 1e-5)
     py, py_stats = simulate(scene, engine="python")
     nat, nat_stats = simulate(scene, engine=engine)
     assert nat.meta["engine"] == engine

@@ -1,7 +1,9 @@
 """The native kernel (rotor/kernel, rotor/native.py) against the Python engine.
 
-Reference: the Python engine (rotor.integrators.integrate with NewmarkStepper and
-coupling.run.results.Recorder), run on the same scenes. Tolerance: every recorded signal
+Reference: the Python engine (rotor.integrators.integrate with the scene's stepper,
+NewmarkStepper or GeneralizedAlphaStepper, and coupling.run.results.Recorder),
+run on the same scenes; the scenes of the gear pair, grinder-rigid and the coupled grinder
+run with every scheme the kernel runs (SCHEMES). Tolerance: every recorded signal
 within 1e-9 of its peak, identical time grids, step, halving and factorization counts,
 iteration counts equal (native-exact) or apart by one at round-off-decided steps only
 (native, at most 1 % of the steps), and the same failure message word for word for a run
@@ -37,7 +39,9 @@ it in a temporary folder with CMake, and skips only when there is no compiler.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import os
+import pickle
 import shutil
 import subprocess
 from pathlib import Path
@@ -85,11 +89,24 @@ def short(scene, t_end, **solver):
 
 
 ENGINES = ["native", "native-exact"]
+# The schemes the kernel runs (rotor.native.library.SCHEME_CODES), as scene settings.
+SCHEMES = {"newmark": {}, "generalized-alpha": {"scheme": "generalized-alpha"}}
+
+_PYTHON_RUNS: dict = {}
+
+
+def python_run(scene, modes=None):
+    """The Python engine's run of (scene, modes), made once per module: each native mode is
+    compared with the same reference run (it is deterministic)."""
+    key = hashlib.sha1(pickle.dumps((scene, modes))).hexdigest()
+    if key not in _PYTHON_RUNS:
+        _PYTHON_RUNS[key] = simulate(scene, modes=modes, engine="python")
+    return _PYTHON_RUNS[key]
 
 
 def both(scene, modes=None, engine="native"):
     messages = []
-    py, py_stats = simulate(scene, modes=modes, engine="python")
+    py, py_stats = python_run(scene, modes)
     nat, nat_stats = simulate(scene, modes=modes, engine=engine, say=messages.append)
     assert messages == [] and nat.meta["engine"] == engine, messages
     assert py.meta["engine"] == "python"
@@ -154,20 +171,27 @@ def assert_same_run(py, py_stats, nat, nat_stats):
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-def test_gear_pair_start_up_through_impacts_matches_python(engine):
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_gear_pair_start_up_through_impacts_matches_python(scheme, engine):
     """gear-pair (torsion only, motor, fan and brush losses), 60 ms from rest: both flanks
     hit (forward and reverse contact states recorded)."""
-    (py, ps), (nat, ns) = both(short(load_scene("gear-pair"), 0.06), engine=engine)
+    scene = short(load_scene("gear-pair"), 0.06, **SCHEMES[scheme])
+    (py, ps), (nat, ns) = both(scene, engine=engine)
     assert_same_run(py, ps, nat, ns)
     state = py.signals["mesh_contact_state"]
     assert np.any(state > 0) and np.any(state < 0)
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-def test_grinder_rigid_first_impacts_match_python(engine):
+@pytest.mark.parametrize("scheme", [*SCHEMES, "generalized-alpha-0.3"])
+def test_grinder_rigid_first_impacts_match_python(scheme, engine):
     """grinder-rigid (bevel pair with the paper's pitch errors, bilinear rear bearing,
-    four bearings, losses, pulsating motor), 20 ms from rest, through the first impacts."""
-    (py, ps), (nat, ns) = both(short(load_scene("grinder-rigid"), 0.02), engine=engine)
+    four bearings, losses, pulsating motor), 20 ms from rest, through the first impacts;
+    generalized-alpha also at rho_inf = 0.3 (the scene's solver.rho_inf reaches the
+    kernel: at the default 0.9 the runs differ by far more than the tolerance)."""
+    solver = SCHEMES.get(scheme, {"scheme": "generalized-alpha", "rho_inf": 0.3})
+    (py, ps), (nat, ns) = both(short(load_scene("grinder-rigid"), 0.02, **solver),
+                               engine=engine)
     assert_same_run(py, ps, nat, ns)
     assert np.max(np.abs(py.signals["bevel_impact_force_N"])) > 10.0
     assert ps.factorizations >= 2          # more than one contact state met
@@ -187,15 +211,17 @@ def test_grinder_rigid_with_the_papers_backlash_sensitivity_matches_python(engin
 
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("residual", [False, True], ids=["modes", "modes+residual"])
-def test_coupled_grinder_on_synthetic_housing_matches_python(residual, engine):
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_coupled_grinder_on_synthetic_housing_matches_python(scheme, residual, engine):
     """The grinder scene (condensed coupling, motor reaction, 20 Hz suspension) on a 3 kg
     block housing with one elastic mode (tests/test_coupled.py), 20 ms; with a residual
-    flexibility the seats get massless static-correction DOFs."""
+    flexibility the seats get massless static-correction DOFs (algebraic rows: no scheme
+    inverts M)."""
     scene, modes = grinder_housing(3.0)
     if residual:
         n = 3 * len(modes.seat_names)
         modes = dataclasses.replace(modes, residual_flexibility_m_per_N=2e-8 * np.eye(n))
-    scene = short(scene, 0.02)
+    scene = short(scene, 0.02, **SCHEMES[scheme])
     (py, ps), (nat, ns) = both(scene, modes, engine)
     assert_same_run(py, ps, nat, ns)
     assert "housing_accelerometer_accel_y_m_per_s2" in nat.signals
@@ -244,30 +270,34 @@ def _failing(scene, modes=None, engine="python"):
 
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("halvings", [2, 0])
-def test_a_diverging_run_stops_with_the_same_message_and_partial_results(halvings, engine):
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_a_diverging_run_stops_with_the_same_message_and_partial_results(scheme, halvings,
+                                                                         engine):
     """gear-pair with one Newton iteration allowed per step: the first impact cannot
     converge, the step is halved ``halvings`` times and the run stops. Both engines stop
-    at the same step with the same message (halvings = 0: 'halving is off'), and the
-    partial results agree and are finite."""
-    scene = short(load_scene("gear-pair"), 0.06, max_iterations=1, max_halvings=halvings)
+    at the same step with the same message (halvings = 0: 'halving is off'; the scheme's
+    label), and the partial results agree and are finite."""
+    scene = short(load_scene("gear-pair"), 0.06, max_iterations=1, max_halvings=halvings,
+                  **SCHEMES[scheme])
     msg_py, py, ps = _failing(scene)
     msg_nat, nat, ns = _failing(scene, engine=engine)
     assert msg_nat == msg_py
-    assert "did not converge" in msg_py
+    assert "did not converge" in msg_py and f": {scheme}" in msg_py
     assert ("halving is off" in msg_py) == (halvings == 0)
     assert nat.meta["engine"] == engine and ns.status == "failed"
     assert_same_run(py, ps, nat, ns)
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-def test_an_unstable_run_stops_at_the_same_step_with_the_same_energy_message(engine):
+@pytest.mark.parametrize("scheme", ["newmark", "generalized-alpha"])
+def test_an_unstable_run_stops_at_the_same_step_with_the_same_energy_message(scheme, engine):
     """gear-pair with a 1e11 N/m contact at dt = 10 us: the stiff impacts are stepped over
     and the scheme makes energy; after 407 steps the energy exceeds twice its budget and
     both engines stop there with the same message (the energy and its ratio to the budget
-    in it), and the same finite partial results."""
+    in it, the schemes it suggests), and the same finite partial results."""
     base = load_scene("gear-pair")
     gear = dataclasses.replace(base.gears[0], contact_stiffness_N_per_m=1e11)
-    scene = short(dataclasses.replace(base, gears=(gear,)), 0.02)
+    scene = short(dataclasses.replace(base, gears=(gear,)), 0.02, **SCHEMES[scheme])
     msg_py, py, ps = _failing(scene)
     msg_nat, nat, ns = _failing(scene, engine=engine)
     assert "numerically unstable" in msg_py and ps.steps > 100
@@ -276,15 +306,13 @@ def test_an_unstable_run_stops_at_the_same_step_with_the_same_energy_message(eng
 
 
 def test_what_the_kernel_does_not_run_falls_back_to_python_and_says_why():
-    """Another scheme and the partitioned couplings are Python-only: the run falls back,
-    one message names the reason, and the result says which engine ran."""
-    scene = short(load_scene("gear-pair"), 0.002)
-    scene = dataclasses.replace(scene, solver=dataclasses.replace(scene.solver,
-                                                                  scheme="generalized-alpha"))
+    """The event-located scheme and the partitioned couplings are Python-only: the run
+    falls back, one message names the reason, and the result says which engine ran."""
+    scene = short(load_scene("gear-pair"), 0.002, scheme="newmark-events")
     messages = []
     result, _ = simulate(scene, engine="native", say=messages.append)
     assert result.meta["engine"] == "python"
-    assert len(messages) == 1 and "generalized-alpha" in messages[0], messages
+    assert len(messages) == 1 and "newmark-events" in messages[0], messages
     hscene, modes = grinder_housing(3.0)
     hscene = dataclasses.replace(short(hscene, 0.001), housing=dataclasses.replace(
         hscene.housing, coupling="aitken"))
@@ -305,9 +333,10 @@ def test_prepare_refuses_an_unknown_motor_law():
         native.prepare(model)
 
 
-def test_both_linear_solvers_give_the_same_run():
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_both_linear_solvers_give_the_same_run(scheme):
     """The Woodbury solver (base LU + rank-one terms) and the dense LU per state give the
-    same coupled run to round-off, and the same counts."""
+    same coupled run to round-off, and the same counts, for every scheme."""
     from coupling.scene.build import build_rotor
     from coupling.run.simulate import probes_of
 
@@ -315,7 +344,8 @@ def test_both_linear_solvers_give_the_same_run():
     model = build_rotor(scene, modes)
     runs = {}
     for solver in ("dense", "woodbury"):
-        plan = native.prepare(model, probes=probes_of(scene, model), solver=solver)
+        plan = native.prepare(model, probes=probes_of(scene, model), solver=solver,
+                              scheme=scheme)
         assert plan.solver == solver
         runs[solver] = plan.run(0.01, scene.solver.dt_s, sample_interval=0.0)
     (rd, sd), (rw, sw) = runs["dense"], runs["woodbury"]

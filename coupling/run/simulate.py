@@ -179,7 +179,8 @@ def native_plan(scene: Scene, model, dt: float, say: Callable[[str], None] = tel
     try:
         return native.prepare(model, scheme=sv.scheme, coupling=h.coupling if h else None,
                               probes=probes_of(scene, model), rtol=sv.rtol,
-                              max_iterations=sv.max_iterations, dt=dt, exact=exact)
+                              max_iterations=sv.max_iterations, dt=dt, exact=exact,
+                              rho_inf=sv.rho_inf)
     except native.NativeUnsupported as exc:
         say(f"engine python: {exc}")
         return None

@@ -3,8 +3,8 @@
  * The Python side serialises a built RotorModel into the plain arrays and records of a
  * gk_spec (rotor/native/plan.py fills it; gk_records.h describes the records), allocates
  * the output buffers, and calls gk_run repeatedly (each call advances until a wall-time
- * budget is spent, so that Python can report progress); the kernel runs the whole Newmark
- * time loop in between, with no call back into Python.
+ * budget is spent, so that Python can report progress); the kernel runs the whole time
+ * loop (Newmark or generalized-alpha) in between, with no call back into Python.
  *
  * Units: SI throughout, as in the Python engine (time [s], the model's DOFs).
  */
@@ -19,7 +19,13 @@
 extern "C" {
 #endif
 
-#define GK_ABI_VERSION 9
+#define GK_ABI_VERSION 10
+
+/* gk_spec.scheme: the time-integration scheme (rotor.integrators.SCHEMES' names) */
+enum gk_scheme {
+  GK_SCHEME_NEWMARK = 0,             /* "newmark": beta, gamma */
+  GK_SCHEME_GENERALIZED_ALPHA = 1    /* "generalized-alpha": rho_inf */
+};
 
 /* The library's exported functions (everything else in it is internal). */
 #if defined(__GNUC__)
@@ -69,8 +75,10 @@ typedef struct gk_spec {
   const int32_t *sig_at;
   int32_t n_signals;             /* columns written per sample */
 
-  /* scheme: Newmark */
-  double beta, gamma, rtol;
+  /* scheme (gk_scheme): Newmark's beta and gamma, generalized-alpha's rho_inf in [0, 1];
+   * the Newton iteration's tolerance and iterations, the halvings of a failing step */
+  int32_t scheme;
+  double beta, gamma, rho_inf, rtol;
   int32_t max_iterations, max_halvings;
   double energy_gain_limit;      /* stop when E / (|E0| + positive work) exceeds it */
 

@@ -104,6 +104,19 @@ void Model::linear_terms(const double *a, const double *v, const double *q, doub
   }
 }
 
+void Model::mass_term(const double *a, double *Ma) const {
+  const gk_spec &sp = *sp_;
+  if (exact) {
+    blas_mv(n, sp.dense_m, a, Ma);
+    return;
+  }
+  for (int i = 0; i < n; ++i) {
+    double s = 0.0;
+    for (int32_t p = M.ptr[i]; p < M.ptr[i + 1]; ++p) s += sp.m_val[p] * a[M.col[p]];
+    Ma[i] = s;
+  }
+}
+
 double Model::potential(const double *q, const double *Kq) {
   double s = 0.0;
   if (exact) {

@@ -19,10 +19,11 @@ namespace gk {
 struct State {
   double t = 0.0;            // [s]
   Vec q, v, a, fn;           // DOFs, their rates, f_n of the step that made the state
+  Vec fc;                    // and its f_c (generalized-alpha's F0 of the next step)
   Vec Cv, Kq;                // C v and K q, kept from the step's last residual for the audit
   void resize(int n) {
     q.assign(n, 0.0); v.assign(n, 0.0); a.assign(n, 0.0); fn.assign(n, 0.0);
-    Cv.assign(n, 0.0); Kq.assign(n, 0.0);
+    fc.assign(n, 0.0); Cv.assign(n, 0.0); Kq.assign(n, 0.0);
   }
 };
 
@@ -40,6 +41,8 @@ class Model {
   // M a, C v, K q (the residual's C and K: see gk_spec.rs_*)
   void linear_terms(const double *a, const double *v, const double *q, double *Ma, double *Cv,
                     double *Kq);
+  // M a alone (numpy's M @ a in the exact mode)
+  void mass_term(const double *a, double *Ma) const;
   // 0.5 q K q + the nonlinear potentials (RotorModel.potential) [J]; Kq = K q
   double potential(const double *q, const double *Kq);
   // Kinetic plus potential energy of s [J] (EnergyAudit's E)

@@ -28,6 +28,13 @@ void Run::build(const gk_spec &spec) {
   Vec Ma(n, 0.0);
   model_.linear_terms(cur_.a.data(), cur_.v.data(), cur_.q.data(), Ma.data(), cur_.Cv.data(),
                       cur_.Kq.data());
+  if (sp.scheme == GK_SCHEME_GENERALIZED_ALPHA) {
+    // F0 of the first step: no step made the initial state, so its forces are evaluated
+    // (GeneralizedAlphaStepper._old_forces); f_n is Python's, from the same law.
+    Vec fn(n, 0.0);
+    std::vector<uint8_t> bits(model_.n_state_bits, 0);
+    model_.forces(sp.t0, cur_.q.data(), cur_.v.data(), cur_.fc.data(), fn.data(), bits.data());
+  }
   total_steps_ = sp.n_steps + (sp.last_h > 0.0 ? 1 : 0);
 }
 

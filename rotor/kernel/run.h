@@ -1,14 +1,17 @@
-// GEARS native time-stepping kernel: Newmark's average acceleration iterated to a small
-// unbalanced force, the whole time loop of a serialised RotorModel (rotor/native).
+// GEARS native time-stepping kernel: an implicit scheme (Newmark's average acceleration
+// or generalized-alpha) iterated to a small unbalanced force, the whole time loop of a
+// serialised RotorModel (rotor/native).
 //
 // It is a transcription of the Python reference, and follows it operation by operation
 // where the order of floating-point operations is cheap to keep:
 //   rotor/integrators/base.py    integrate: nominal dt grid, halving on failure, energy audit
 //                                (run.cpp, step.cpp)
-//   rotor/integrators/newmark.py NewmarkStepper: increment form, modified Newton, one
-//                                factorization per (dt, discrete state), relative test per
-//                                DOF group with the round-off floor and the scale floor
-//                                (step.cpp, solver.cpp)
+//   rotor/integrators/newton.py  NewtonCore: increment form, modified Newton, one
+//                                factorization per (scheme's tag, dt, discrete state),
+//                                relative test per DOF group with the round-off floor and
+//                                the scale floor, SurfaceHold (step.cpp, solver.cpp)
+//   rotor/integrators/newmark.py, generalized_alpha.py: the schemes' hooks and steps
+//                                (step.cpp)
 //   rotor/elements.py, rotor/gear.py, coupling/modal_housing.py: the force laws
 //                                (elements.cpp), each built from its record (gk_records.h)
 //   rotor/model.py               RotorModel: forces, potential, energy (model.cpp)
@@ -22,7 +25,7 @@
 //
 // The files: numeric.h (numpy's arithmetic), linalg.h/.cpp (rows, CSR, envelope and small
 // LU), solver.h/.cpp (the factorizations of K_eff: dense, Woodbury), elements.h/.cpp,
-// model.h/.cpp, step.h/.cpp (the Newton iteration, Newmark, halving, the energy audit),
+// model.h/.cpp, step.h/.cpp (the Newton iteration, the schemes, halving, the energy audit),
 // recorder.h/.cpp, run.h/.cpp (this run: the time loop), abi.cpp (the C ABI of
 // gears_kernel.h).
 #ifndef GEARS_KERNEL_RUN_H

@@ -22,30 +22,31 @@ void LinearSolver::build(const Model &model, const gk_spec &sp) {
   }
 }
 
-const Factor &LinearSolver::factor(double dt, const Coefficients &co,
+const Factor &LinearSolver::factor(FactorTag tag, double dt, const Coefficients &co,
                                    const std::vector<uint8_t> &bits) {
-  // the key: dt and the discrete state (a scheme with two K_eff per dt, such as Bathe's
-  // sub-steps, would add which one)
+  // the key within the tag's cache: dt and the discrete state
   std::string key(sizeof(double) + bits.size(), '\0');
   std::memcpy(&key[0], &dt, sizeof(double));
   if (!bits.empty()) std::memcpy(&key[sizeof(double)], bits.data(), bits.size());
-  if (last_factor_ && key == last_key_) return *last_factor_;
-  auto it = factors_.find(key);
-  if (it == factors_.end()) {
-    if ((int32_t)factors_.size() > sp_->cache_limit) {
-      factors_.clear();
-      contexts_.clear();
+  if (last_factor_ && tag == last_tag_ && key == last_key_) return *last_factor_;
+  Cache &cache = caches_[tag];
+  auto it = cache.factors.find(key);
+  if (it == cache.factors.end()) {
+    if ((int32_t)cache.factors.size() > sp_->cache_limit) {
+      cache.factors.clear();
+      cache.contexts.clear();
     }
     auto f = std::make_unique<Factor>();
     bool done = false;
     if (use_woodbury_) {
-      done = woodbury_factor(*f, dt, co, bits);
+      done = woodbury_factor(*f, cache, dt, co, bits);
       if (!done) ++dense_fallbacks;
     }
     if (!done) dense_factor(*f, co, bits);
     ++factorizations;
-    it = factors_.emplace(key, std::move(f)).first;
+    it = cache.factors.emplace(key, std::move(f)).first;
   }
+  last_tag_ = tag;
   last_key_ = key;
   last_factor_ = it->second.get();
   return *last_factor_;
@@ -82,8 +83,8 @@ void LinearSolver::dense_factor(Factor &f, const Coefficients &co,
   // warns); the solve then yields non-finite corrections and the step fails.
 }
 
-DtContext *LinearSolver::context(double dt, const Coefficients &co) {
-  for (auto &c : contexts_)
+DtContext *LinearSolver::context(Cache &cache, double dt, const Coefficients &co) {
+  for (auto &c : cache.contexts)
     if (c->dt == dt) return c.get();
   const gk_spec &sp = *sp_;
   const std::vector<Slot> &slots = model_->slots;
@@ -107,13 +108,13 @@ DtContext *LinearSolver::context(double dt, const Coefficients &co) {
     for (size_t i = 0; i < r; ++i)
       for (size_t j = 0; j < r; ++j) c->G[i * r + j] = slots[i].w.dot(c->Z[j].data());
   }
-  contexts_.push_back(std::move(c));
-  return contexts_.back().get();
+  cache.contexts.push_back(std::move(c));
+  return cache.contexts.back().get();
 }
 
-bool LinearSolver::woodbury_factor(Factor &f, double dt, const Coefficients &co,
+bool LinearSolver::woodbury_factor(Factor &f, Cache &cache, double dt, const Coefficients &co,
                                    const std::vector<uint8_t> &bits) {
-  DtContext *c = context(dt, co);
+  DtContext *c = context(cache, dt, co);
   if (!c->ok) return false;
   const std::vector<Slot> &slots = model_->slots;
   const int n = n_;

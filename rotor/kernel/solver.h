@@ -1,6 +1,6 @@
 // GEARS kernel: the linear solver of the Newton iteration (solver.cpp), one factorization
-// of K_eff per (dt, discrete state), kept in a cache as the Python stepper keeps its LU
-// factors (rotor/integrators/newmark.py NewmarkStepper._factor).
+// of K_eff per (scheme's tag, dt, discrete state), kept in a cache as the Python Newton
+// core keeps its LU factors (rotor/integrators/newton.py NewtonCore.factor).
 //
 // Solver 0 factors the whole K_eff (dense LAPACK dgetrf). Solver 1 factors a base matrix
 // once per dt (the rotor's banded part and the housing's diagonal, an envelope LU without
@@ -26,10 +26,14 @@ class Model;
 
 // K_eff = cK K + cC C + cM M, plus (k cK + c cC) u w^T for each active rank-one term: the
 // coefficients a scheme gives for a (sub-)step of dt (Newmark: 1, gamma / (beta dt),
-// 1 / (beta dt^2)).
+// 1 / (beta dt^2); step.h has the others).
 struct Coefficients {
   double cK = 1.0, cC = 0.0, cM = 0.0;
 };
+
+// Which K_eff family a (sub-)step factors (newton.py Equations.tag): each keeps its own
+// factors and is cleared on its own, as the Python core's per-tag caches.
+enum FactorTag { TAG_NEWMARK = 0, TAG_ALPHA = 1, N_TAGS = 2 };
 
 // Solver 1, per dt: the base factorization and A^-1 u of every candidate rank-one column.
 struct DtContext {
@@ -65,9 +69,10 @@ struct Factor {
 class LinearSolver {
  public:
   void build(const Model &model, const gk_spec &sp);
-  // The factorization of K_eff for a (sub-)step of dt with coefficients `co` in the
-  // discrete state `bits` (from the cache, or made and cached).
-  const Factor &factor(double dt, const Coefficients &co, const std::vector<uint8_t> &bits);
+  // The factorization of K_eff for a (sub-)step of dt of the scheme's family `tag`, with
+  // coefficients `co`, in the discrete state `bits` (from the cache, or made and cached).
+  const Factor &factor(FactorTag tag, double dt, const Coefficients &co,
+                       const std::vector<uint8_t> &bits);
   // x = K_eff^-1 x
   void solve(const Factor &f, double *x) const;
 
@@ -76,8 +81,14 @@ class LinearSolver {
 
  private:
   void dense_factor(Factor &f, const Coefficients &co, const std::vector<uint8_t> &bits);
-  DtContext *context(double dt, const Coefficients &co);
-  bool woodbury_factor(Factor &f, double dt, const Coefficients &co,
+  // One tag's factors and solver-1 bases, cleared together when it holds more than
+  // cache_limit factors.
+  struct Cache {
+    std::unordered_map<std::string, std::unique_ptr<Factor>> factors;
+    std::vector<std::unique_ptr<DtContext>> contexts;
+  };
+  DtContext *context(Cache &cache, double dt, const Coefficients &co);
+  bool woodbury_factor(Factor &f, Cache &cache, double dt, const Coefficients &co,
                        const std::vector<uint8_t> &bits);
   bool verify(const Factor &f, const Coefficients &co, const std::vector<uint8_t> &bits) const;
 
@@ -87,10 +98,10 @@ class LinearSolver {
   bool use_woodbury_ = false;
   Csr B_;                           // solver 1's base pattern
   Envelope base_pattern_;
-  std::unordered_map<std::string, std::unique_ptr<Factor>> factors_;
+  Cache caches_[N_TAGS];
+  int last_tag_ = -1;
   std::string last_key_;
   const Factor *last_factor_ = nullptr;
-  std::vector<std::unique_ptr<DtContext>> contexts_;
 };
 
 }  // namespace gk

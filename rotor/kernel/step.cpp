@@ -1,5 +1,5 @@
-// GEARS kernel: the step (step.h): Newmark's hooks, the Newton iteration, the halving and
-// the energy audit.
+// GEARS kernel: the step (step.h): the schemes' hooks (Newmark, generalized-alpha), the
+// Newton iteration, the halving and the energy audit.
 
 #include "step.h"
 
@@ -38,12 +38,82 @@ Coefficients Newmark::matrix(double dt) const {
   return co;
 }
 
-RoundoffSizes Newmark::roundoff(double dt) const {
-  RoundoffSizes s;
-  s.acc_v = dt;
-  s.acc_den = beta_ * dt * dt;
-  s.acc_a = 0.5 / beta_;
-  return s;
+// NewmarkStepper._roundoff: |a| from the increment, |v1|, and |q0| + |delta| rather than
+// |q1| (q0 + delta carries eps |q0| even when it cancels).
+void Newmark::sizes(const State &s0, double dt, const double *delta, const double *v1,
+                    const Sizes &out) const {
+  const double bdt2 = beta_ * dt * dt, c_a = 0.5 / beta_;
+  const double *q0 = s0.q.data(), *v0 = s0.v.data(), *a0 = s0.a.data();
+  const int n = (int)s0.q.size();
+  for (int i = 0; i < n; ++i) {
+    out.acc[i] = (std::fabs(delta[i]) + dt * std::fabs(v0[i])) / bdt2 + c_a * std::fabs(a0[i]);
+    out.vel[i] = std::fabs(v1[i]);
+    out.pos[i] = std::fabs(q0[i]) + std::fabs(delta[i]);
+  }
+}
+
+// ---------------------------------------------------------------- generalized-alpha
+// generalized_alpha.py alpha_parameters, term by term.
+GeneralizedAlpha::GeneralizedAlpha(double rho_inf) {
+  am = (2.0 * rho_inf - 1.0) / (rho_inf + 1.0);
+  af = rho_inf / (rho_inf + 1.0);
+  gamma = 0.5 - am + af;
+  // Python's x ** 2 is libm's pow, which is not always x * x (it rounds within 0.52 ulp):
+  // calling pow itself (an exponent the compiler cannot fold) keeps beta the reference's.
+  volatile double two = 2.0;
+  beta = 0.25 * std::pow(1.0 - am + af, (double)two);
+  newmark_ = Newmark(beta, gamma);
+  const double w[5] = {1.0 - af, 1.0 - af, 1.0 - am, 1.0 - af, 1.0 - af};
+  for (int k = 0; k < 5; ++k) balance_.w[k] = w[k];
+}
+
+void GeneralizedAlpha::pose(Model &model, const State &s0) {
+  const int n = (int)s0.q.size();
+  Ma0_.resize(n);
+  for (Vec &x : balance_.old) x.resize(n);
+  model.mass_term(s0.a.data(), Ma0_.data());
+  double *fc0 = balance_.old[0].data(), *fn0 = balance_.old[1].data(),
+         *Ma0 = balance_.old[2].data(), *Cv0 = balance_.old[3].data(),
+         *Kq0 = balance_.old[4].data();
+  for (int i = 0; i < n; ++i) {
+    fc0[i] = af * s0.fc[i];
+    fn0[i] = af * s0.fn[i];
+    Ma0[i] = am * Ma0_[i];
+    Cv0[i] = af * s0.Cv[i];       // C v0 and K q0 as the step that made s0 formed them
+    Kq0[i] = af * s0.Kq[i];
+  }
+}
+
+void GeneralizedAlpha::predict(const State &s0, double dt, double *delta) const {
+  newmark_.predict(s0, dt, delta);
+}
+
+void GeneralizedAlpha::kinematics(const State &s0, double dt, const double *delta,
+                                  double *q1, double *v1, double *a1) const {
+  newmark_.kinematics(s0, dt, delta, q1, v1, a1);
+}
+
+Coefficients GeneralizedAlpha::matrix(double dt) const {
+  Coefficients co;
+  co.cK = 1.0 - af;
+  co.cC = (1.0 - af) * gamma / (beta * dt);
+  co.cM = (1.0 - am) / (beta * dt * dt);
+  return co;
+}
+
+// GeneralizedAlphaStepper._roundoff: Newmark's sizes with the alpha weights.
+void GeneralizedAlpha::sizes(const State &s0, double dt, const double *delta,
+                             const double *v1, const Sizes &out) const {
+  const double bdt2 = beta * dt * dt, w_m = 1.0 - am, w_f = 1.0 - af;
+  const double c_a = (1.0 - am) * std::fabs(0.5 / beta - 1.0) + std::fabs(am);
+  const double *q0 = s0.q.data(), *v0 = s0.v.data(), *a0 = s0.a.data();
+  const int n = (int)s0.q.size();
+  for (int i = 0; i < n; ++i) {
+    out.acc[i] = w_m * (std::fabs(delta[i]) + dt * std::fabs(v0[i])) / bdt2 +
+                 c_a * std::fabs(a0[i]);
+    out.vel[i] = w_f * std::fabs(v1[i]) + af * std::fabs(v0[i]);
+    out.pos[i] = std::fabs(q0[i]) + w_f * std::fabs(delta[i]);
+  }
 }
 
 // -------------------------------------------------------------------------- Newton
@@ -60,9 +130,10 @@ void Newton::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
   n_ = model.n;
   bits_.assign(model.n_state_bits, 0);
   floors_.assign(model.n_groups, 0.0);
-  for (Vec *v : {&delta_, &corr_, &q1_, &v1_, &a1_, &fc_, &fn_, &r_, &Ma_, &Cv_, &Kq_, &ro_,
-                 &acc_, &qs_, &absv_, &tmp_, &tmp2_})
+  for (Vec *v : {&delta_, &corr_, &q1_, &v1_, &a1_, &fc_, &fn_, &r_, &Ma_, &Cv_, &Kq_, &acc_,
+                 &vel_, &pos_, &ro_, &tmp_, &tmp2_})
     v->assign(n_, 0.0);
+  for (Vec &v : tw_) v.assign(n_, 0.0);
   for (auto *g : {&g_res_, &g_scale_, &g_corr_, &g_delta_}) g->assign(model.n_groups, 0.0);
   for (Vec *v : {&xr_, &fc_on_, &fn_on_, &a_on_, &rhs_, &abs1_, &abs2_}) v->assign(n_, 0.0);
   bits_on_.assign(model.n_state_bits, 0);
@@ -71,9 +142,15 @@ void Newton::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
 
 int Newton::solve(const Scheme &scheme, const State &s0, double dt, State &s1, int &iters) {
   const double t1 = s0.t + dt;
+  scheme_ = &scheme;
   s0_ = &s0;
-  sizes_ = scheme.roundoff(dt);
+  dt_ = dt;
+  // the residual's terms: the iterate's own, or weighed with the old state's (a balance)
+  balance_ = scheme.balance();
+  const double *own[5] = {fc_.data(), fn_.data(), Ma_.data(), Cv_.data(), Kq_.data()};
+  for (int k = 0; k < 5; ++k) terms_[k] = balance_ ? tw_[k].data() : own[k];
   const Coefficients co = scheme.matrix(dt);
+  const FactorTag tag = scheme.tag();
   scheme.predict(s0, dt, delta_.data());
   bool have_corr = false;
   hold_ = false;
@@ -102,7 +179,7 @@ int Newton::solve(const Scheme &scheme, const State &s0, double dt, State &s1, i
     if (it == sp_->max_iterations) break;
     history_.push_back(bits_);
     if (!hold_ && cycles() && start_hold()) continue;   // the same iterate, held
-    const Factor &f = solver_->factor(dt, co, bits_);
+    const Factor &f = solver_->factor(tag, dt, co, bits_);
     if (hold_) {
       hold_correct(f, co.cK);
     } else {
@@ -228,11 +305,9 @@ void Newton::hold_correct(const Factor &f, double cK) {
 
 // Each load within [0, hi] to the force scale's tolerance (SurfaceHold.check_loads).
 bool Newton::loads_ok() {
-  double scale = 0.0;
-  for (int i = 0; i < n_; ++i)
-    scale = std::max(scale, std::max(std::max(std::max(std::fabs(fc_[i]), std::fabs(fn_[i])),
-                                              std::max(std::fabs(Ma_[i]), std::fabs(Cv_[i]))),
-                                     std::fabs(Kq_[i])));
+  double scale = 0.0;       // the largest of the residual's terms (the scheme's, weighed)
+  for (const double *x : terms_)
+    for (int i = 0; i < n_; ++i) scale = std::max(scale, std::fabs(x[i]));
   for (double h : hi_) scale = std::max(scale, h);
   const double tol = sp_->rtol * scale;
   for (size_t j = 0; j < surf_.size(); ++j) {
@@ -245,8 +320,9 @@ bool Newton::loads_ok() {
   return true;
 }
 
-// The step ended on the surface: its own work with the held loads, then the state past the
-// surface, the jumping forces on, with its consistent acceleration (newton.py _switch and
+// The step ended on the surface: its own work from s0 with the held loads (the iterate's
+// own f_n and C v, whatever the scheme's balance), then the state past the surface, the
+// jumping forces on, with its consistent acceleration (newton.py _switch and
 // NewmarkStepper.end_state).
 void Newton::restart(const State &s0, State &s1) {
   Vec &g = abs1_, &dq = abs2_;
@@ -260,6 +336,7 @@ void Newton::restart(const State &s0, State &s1) {
   consistent_acceleration(fc_on_.data(), fn_on_.data(), a_on_.data());
   s1.a = a_on_;
   s1.fn = fn_on_;
+  s1.fc = fc_on_;
   switched = true;
 }
 
@@ -299,18 +376,10 @@ void Newton::consistent_acceleration(const double *fc, const double *fn, double 
   for (int ii = 0; ii < nm; ++ii) a[massive_[ii]] = rhs_[ii];
 }
 
-// q1, v1, a1 of the iterate, and in the exact mode the sizes of the residual's terms.
+// q1, v1, a1 of the iterate; its round-off sizes are made when the test needs them.
 void Newton::iterate(const Scheme &scheme, const State &s0, double dt) {
   scheme.kinematics(s0, dt, delta_.data(), q1_.data(), v1_.data(), a1_.data());
-  if (!m_->exact) return;
-  const double *q0 = s0.q.data(), *v0 = s0.v.data(), *a0 = s0.a.data();
-  const RoundoffSizes &z = sizes_;
-  for (int i = 0; i < n_; ++i) {
-    acc_[i] = (std::fabs(delta_[i]) + z.acc_v * std::fabs(v0[i])) / z.acc_den +
-              z.acc_a * std::fabs(a0[i]);
-    qs_[i] = std::fabs(q0[i]) + std::fabs(delta_[i]);
-    absv_[i] = std::fabs(v1_[i]);
-  }
+  sizes_made_ = false;
 }
 
 // The unbalanced force r of the iterate, and per DOF group its largest entry, the largest
@@ -329,23 +398,26 @@ bool Newton::residual(double t1, bool have_corr) {
       for (int i = 0; i < n; ++i) fn_[i] = fn_[i] + lam_[j] * N_[j][i];
   }
   m_->linear_terms(a1_.data(), v1_.data(), q1_.data(), Ma_.data(), Cv_.data(), Kq_.data());
-  if (m_->exact) {
-    // 64 eps (|M| @ acc + |C| @ |v1| + |K| @ q_size), as numpy evaluates it
-    blas_mv(n, sp.dense_am, acc_.data(), ro_.data());
-    blas_mv(n, sp.dense_ac, absv_.data(), tmp_.data());
-    blas_mv(n, sp.dense_ak, qs_.data(), tmp2_.data());
-    for (int i = 0; i < n; ++i) ro_[i] = 64 * EPS * (ro_[i] + tmp_[i] + tmp2_[i]);
+  if (balance_) {   // w x1 + x0 per term (GeneralizedAlphaStepper.equations' terms)
+    const double *own[5] = {fc_.data(), fn_.data(), Ma_.data(), Cv_.data(), Kq_.data()};
+    for (int k = 0; k < 5; ++k) {
+      const double w = balance_->w[k], *x = own[k], *x0 = balance_->old[k].data();
+      double *t = tw_[k].data();
+      for (int i = 0; i < n; ++i) t[i] = w * x[i] + x0[i];
+    }
   }
+  const double *tc = terms_[0], *tn = terms_[1], *tM = terms_[2], *tC = terms_[3],
+               *tK = terms_[4];
   bool finite = true;
   for (int gi = 0; gi < m_->n_groups; ++gi) {
     g_res_[gi] = 0.0; g_scale_[gi] = 0.0; g_corr_[gi] = 0.0; g_delta_[gi] = 0.0;
   }
   for (int i = 0; i < n; ++i) {
-    const double Ma = Ma_[i], Cv = Cv_[i], Kq = Kq_[i];
-    double ri = fc_[i] + fn_[i] - Ma - Cv - Kq;
+    const double Ma = tM[i], Cv = tC[i], Kq = tK[i];
+    double ri = tc[i] + tn[i] - Ma - Cv - Kq;
     if (!std::isfinite(ri)) finite = false;
     r_[i] = ri;
-    double sc = std::max(std::max(std::max(std::fabs(fc_[i]), std::fabs(fn_[i])),
+    double sc = std::max(std::max(std::max(std::fabs(tc[i]), std::fabs(tn[i])),
                                   std::max(std::fabs(Ma), std::fabs(Cv))), std::fabs(Kq));
     int gi = sp.group[i];
     g_res_[gi] = std::max(g_res_[gi], std::fabs(ri));     // before the round-off floor
@@ -358,11 +430,12 @@ bool Newton::residual(double t1, bool have_corr) {
   return finite;
 }
 
-// The relative test per DOF group (NewmarkStepper._converged). A residual entry at or
-// below its round-off level counts as zero; that level is computed only for the entries
-// that could decide the test (above 1e-3 of the tolerance), which gives the same answer as
-// flooring every entry first.
-bool Newton::converged(bool have_corr) const {
+// The relative test per DOF group (NewtonCore.converged). A residual entry at or below its
+// round-off level counts as zero; that level is computed only for the entries that could
+// decide the test (above 1e-3 of the tolerance), which gives the same answer as flooring
+// every entry first. A pass raises the groups' floors to their force levels, as the
+// Python core's does, even when the iterate then fails the hold's surface or load test.
+bool Newton::converged(bool have_corr) {
   const double rtol = sp_->rtol;
   for (int gi = 0; gi < m_->n_groups; ++gi) {
     double s = g_scale_[gi];
@@ -373,48 +446,58 @@ bool Newton::converged(bool have_corr) const {
         above_roundoff(gi, 1e-3 * tol))
       return false;
   }
+  for (int gi = 0; gi < m_->n_groups; ++gi)
+    floors_[gi] = std::max(floors_[gi], 1e-6 * g_scale_[gi]);
   return true;
 }
 
-// The converged iterate as s1; the groups' force levels raise their floors (only accepted
-// states do: a diverging iterate must not loosen the test).
+// The converged iterate as s1.
 void Newton::accept(double t1, State &s1) {
-  for (int gi = 0; gi < m_->n_groups; ++gi)
-    floors_[gi] = std::max(floors_[gi], 1e-6 * g_scale_[gi]);
   s1.t = t1;
   s1.q = q1_;
   s1.v = v1_;
   s1.a = a1_;
   s1.fn = fn_;
+  s1.fc = fc_;
   s1.Cv = Cv_;
   s1.Kq = Kq_;
 }
 
-// Round-off level of residual entry i (NewmarkStepper._roundoff): 64 eps times the size
-// of the terms before they cancel, |M| acc + |C| |v1| + |K| (|q0| + |delta|), with the
-// whole matrices' entries, formed here entry by entry from the step's state.
-double Newton::roundoff(int i) const {
+// The scheme's round-off sizes of the iterate, and in the exact mode the round-off level
+// of every entry, 64 eps (|M| @ acc + |C| @ vel + |K| @ pos), as numpy evaluates it
+// (NewtonCore.roundoff_sizes).
+void Newton::roundoff_sizes() {
+  scheme_->sizes(*s0_, dt_, delta_.data(), v1_.data(), Sizes{acc_.data(), vel_.data(),
+                                                             pos_.data()});
+  if (m_->exact) {
+    const gk_spec &sp = *sp_;
+    blas_mv(n_, sp.dense_am, acc_.data(), ro_.data());
+    blas_mv(n_, sp.dense_ac, vel_.data(), tmp_.data());
+    blas_mv(n_, sp.dense_ak, pos_.data(), tmp2_.data());
+    for (int i = 0; i < n_; ++i) ro_[i] = 64 * EPS * (ro_[i] + tmp_[i] + tmp2_[i]);
+  }
+  sizes_made_ = true;
+}
+
+// Round-off level of residual entry i: 64 eps times the size of the terms before they
+// cancel, |M| acc + |C| vel + |K| pos with the whole matrices' entries, formed here row by
+// row from the scheme's sizes.
+double Newton::roundoff(int i) {
+  if (!sizes_made_) roundoff_sizes();
   if (m_->exact) return ro_[i];
   const Model &m = *m_;
-  const double *q0 = s0_->q.data(), *v0 = s0_->v.data(), *a0 = s0_->a.data();
-  const RoundoffSizes &z = sizes_;
   double rM = 0.0, rC = 0.0, rK = 0.0;
-  for (int32_t p = m.M.ptr[i]; p < m.M.ptr[i + 1]; ++p) {
-    const int32_t j = m.M.col[p];
-    const double acc_j = (std::fabs(delta_[j]) + z.acc_v * std::fabs(v0[j])) / z.acc_den +
-                         z.acc_a * std::fabs(a0[j]);
-    rM += m.absM[p] * acc_j;
-  }
+  for (int32_t p = m.M.ptr[i]; p < m.M.ptr[i + 1]; ++p) rM += m.absM[p] * acc_[m.M.col[p]];
   for (int32_t p = m.CK.ptr[i]; p < m.CK.ptr[i + 1]; ++p) {
     const int32_t j = m.CK.col[p];
-    rC += m.absC[p] * std::fabs(v1_[j]);
-    rK += m.absK[p] * (std::fabs(q0[j]) + std::fabs(delta_[j]));
+    rC += m.absC[p] * vel_[j];
+    rK += m.absK[p] * pos_[j];
   }
   return 64 * EPS * (rM + rC + rK);
 }
 
 // Whether an entry of group gi above ``level`` stays above its round-off level.
-bool Newton::above_roundoff(int gi, double level) const {
+bool Newton::above_roundoff(int gi, double level) {
   for (int32_t i : m_->group_rows[gi]) {
     const double ar = std::fabs(r_[i]);
     if (ar > level && ar > roundoff(i)) return true;
@@ -425,10 +508,26 @@ bool Newton::above_roundoff(int gi, double level) const {
 // ------------------------------------------------------------------------- halving
 void Stepper::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
   m_ = &model;
-  scheme_ = Newmark(sp.beta, sp.gamma);
+  scheme_ = sp.scheme;
+  switch (scheme_) {
+    case GK_SCHEME_NEWMARK: newmark_ = Newmark(sp.beta, sp.gamma); break;
+    case GK_SCHEME_GENERALIZED_ALPHA:
+      if (!(sp.rho_inf >= 0.0 && sp.rho_inf <= 1.0)) throw Refusal("rho_inf outside [0, 1]");
+      alpha_ = GeneralizedAlpha(sp.rho_inf);
+      break;
+    default: throw Refusal("unknown scheme " + std::to_string(scheme_));
+  }
   newton_.build(model, solver, sp);
   pool_.resize(sp.max_halvings + 2);
   for (State &s : pool_) s.resize(model.n);
+}
+
+int Stepper::step(const State &s, double dt, State &out, int &iters) {
+  if (scheme_ == GK_SCHEME_GENERALIZED_ALPHA) {
+    alpha_.pose(*m_, s);
+    return newton_.solve(alpha_, s, dt, out, iters);
+  }
+  return newton_.solve(newmark_, s, dt, out, iters);
 }
 
 bool Stepper::advance(const State &s, double dt, int halvings_left, int depth, State &out,
@@ -438,7 +537,7 @@ bool Stepper::advance(const State &s, double dt, int halvings_left, int depth, S
     work = 0.0;
   }
   int its = 0;
-  if (newton_.solve(scheme_, s, dt, out, its) == Newton::CONVERGED) {
+  if (step(s, dt, out, its) == Newton::CONVERGED) {
     iterations += its;
     // this piece's work, booked by the step or by the trapezoidal rule (base.py _booked_work)
     if (newton_.switched) {

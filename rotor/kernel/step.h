@@ -1,10 +1,12 @@
 // GEARS kernel: the step (step.cpp). The Newton iteration of one (sub-)step, driven by a
-// scheme's coefficients and hooks; Newmark's average acceleration, the one scheme the
-// kernel runs; the halving of a step that fails; the energy audit.
+// scheme's coefficients and hooks; the schemes: Newmark's average acceleration and
+// generalized-alpha; the halving of a step that fails; the energy audit.
 //
-// Transcribed from rotor/integrators/newmark.py (NewmarkStepper.step: increment form,
-// modified Newton, the relative test per DOF group with the round-off and scale floors)
-// and rotor/integrators/base.py (integrate's _advance and EnergyAudit).
+// Transcribed from rotor/integrators/newton.py (NewtonCore.solve: increment form,
+// modified Newton, the relative test per DOF group with the round-off and scale floors,
+// the SurfaceHold on a switching surface), newmark.py (NewmarkStepper), generalized_alpha.py
+// (GeneralizedAlphaStepper) and rotor/integrators/base.py (integrate's _advance and
+// EnergyAudit).
 #ifndef GEARS_KERNEL_STEP_H
 #define GEARS_KERNEL_STEP_H
 
@@ -17,50 +19,96 @@
 
 namespace gk {
 
-// The size of a residual entry's terms before they cancel (NewmarkStepper._roundoff),
-// per DOF j: |a| from (|delta_j| + acc_v |v0_j|) / acc_den + acc_a |a0_j|, |v1_j|, and
-// |q0_j| + |delta_j|. (Generalized-alpha weighs the velocity and position sizes with its
-// alpha_f as well: two more coefficients.)
-struct RoundoffSizes {
-  double acc_v = 0.0, acc_den = 1.0, acc_a = 0.0;
+// The sizes of each DOF's acceleration, velocity and position before their terms cancel
+// (a scheme's _roundoff: newton.py NewtonCore.roundoff_sizes then weighs them with |M|,
+// |C|, |K| into the round-off level of each residual entry).
+struct Sizes {
+  double *acc, *vel, *pos;
 };
 
-// What a time-integration scheme supplies to the Newton iteration of one (sub-)step: the
-// iteration works on the increment delta = q1 - q0 with the scheme's predictor,
-// kinematics, K_eff coefficients and round-off sizes. Generalized-alpha and Bathe's
-// backward-Euler sub-step (rotor/integrators) fit these hooks; the one thing they add is
-// a balance that weighs the old state's terms into the residual.
+// A balance that weighs the old state's terms into the residual: each of its five terms
+// (f_c, f_n, M a, C v, K q) is w x1 + x0, x1 the iterate's and x0 the old state's share
+// (generalized-alpha's balance at its intermediate instant).
+struct Balance {
+  double w[5] = {1.0, 1.0, 1.0, 1.0, 1.0};
+  Vec old[5];
+};
+
+// What a time-integration scheme supplies to the Newton iteration of one (sub-)step
+// (newton.py Equations): the iteration works on the increment delta = q1 - q_ref with the
+// scheme's predictor, kinematics, K_eff coefficients and round-off sizes, and on the
+// balance r = t_c + t_n - t_M - t_C - t_K of its terms. Newmark's terms are the iterate's
+// own; generalized-alpha's weigh the old state's into them (balance()).
 class Scheme {
  public:
   virtual ~Scheme() = default;
+  // Which K_eff family it factors (Equations.tag).
+  virtual FactorTag tag() const = 0;
   // The increment the iteration starts from.
   virtual void predict(const State &s0, double dt, double *delta) const = 0;
   // q1, v1, a1 of the iterate delta.
   virtual void kinematics(const State &s0, double dt, const double *delta, double *q1,
                           double *v1, double *a1) const = 0;
   virtual Coefficients matrix(double dt) const = 0;
-  virtual RoundoffSizes roundoff(double dt) const = 0;
+  // The round-off sizes of the iterate (delta, its v1).
+  virtual void sizes(const State &s0, double dt, const double *delta, const double *v1,
+                     const Sizes &out) const = 0;
+  // The old state's share of the residual, or null (the terms are the iterate's own).
+  virtual const Balance *balance() const { return nullptr; }
 };
 
-// Newmark's method in the increment (NewmarkStepper.kinematics, .predict):
+// Newmark's method in the increment (NewmarkStepper.kinematics, .predict, ._roundoff):
 //   a1 = (delta - dt v0) / (beta dt^2) - (1 / (2 beta) - 1) a0
 //   v1 = v0 + dt ((1 - gamma) a0 + gamma a1)
 // from a1 = a0; K_eff = K + gamma / (beta dt) C + M / (beta dt^2).
 class Newmark final : public Scheme {
  public:
   Newmark(double beta = 0.25, double gamma = 0.5) : beta_(beta), gamma_(gamma) {}
+  FactorTag tag() const override { return TAG_NEWMARK; }
   void predict(const State &s0, double dt, double *delta) const override;
   void kinematics(const State &s0, double dt, const double *delta, double *q1, double *v1,
                   double *a1) const override;
   Coefficients matrix(double dt) const override;
-  RoundoffSizes roundoff(double dt) const override;
+  void sizes(const State &s0, double dt, const double *delta, const double *v1,
+             const Sizes &out) const override;
 
  private:
   double beta_, gamma_;
 };
 
-// The Newton iteration of one (sub-)step: from s0 over dt into s1, to a small unbalanced
-// force r = f_c + f_n - M a1 - C v1 - K q1, with one factorization of K_eff per (dt,
+// Generalized-alpha (GeneralizedAlphaStepper, Chung-Hulbert in the convention that weighs
+// the old values): Newmark's kinematics and predictor with the beta, gamma of rho_inf
+// (alpha_parameters), and the balance at the intermediate instant
+//   (1 - am) M a1 + am M a0 + (1 - af) (C v1 + K q1) + af (C v0 + K q0)
+//       = (1 - af) F1 + af F0,   F = f_c + f_n,
+// F0 the forces of the step that made s0 (State::fc, fn); K_eff = (1 - af) (K + K_t) +
+// (1 - af) gamma / (beta dt) (C + C_t) + (1 - am) / (beta dt^2) M.
+class GeneralizedAlpha final : public Scheme {
+ public:
+  // alpha_parameters(rho_inf), rho_inf in [0, 1] (the plan checks it).
+  explicit GeneralizedAlpha(double rho_inf = 0.9);
+  // The old state's share of the balance for a step from s0 (GeneralizedAlphaStepper.
+  // equations): am M a0, af C v0, af K q0, af f_c0, af f_n0.
+  void pose(Model &model, const State &s0);
+  FactorTag tag() const override { return TAG_ALPHA; }
+  void predict(const State &s0, double dt, double *delta) const override;
+  void kinematics(const State &s0, double dt, const double *delta, double *q1, double *v1,
+                  double *a1) const override;
+  Coefficients matrix(double dt) const override;
+  void sizes(const State &s0, double dt, const double *delta, const double *v1,
+             const Sizes &out) const override;
+  const Balance *balance() const override { return &balance_; }
+  double am = 0.0, af = 0.0, beta = 0.25, gamma = 0.5;
+
+ private:
+  Newmark newmark_;
+  Balance balance_;
+  Vec Ma0_;
+};
+
+// The Newton iteration of one (sub-)step (newton.py NewtonCore): from s0 over dt into s1,
+// to a small unbalanced force r = t_c + t_n - t_M - t_C - t_K (the scheme's balance of
+// f_c, f_n, M a1, C v1, K q1), with one factorization of K_eff per (scheme's tag, dt,
 // discrete state) (a modified Newton: the state-dependent slopes stay out of K_eff).
 class Newton {
  public:
@@ -72,7 +120,8 @@ class Newton {
   // NO_CONVERGENCE or NO_REGIME (why_* set): the outcomes of rotor/integrators/newton.py's
   // solve. A step whose end lies on a switching surface where a force jumps is held there
   // (newton.py SurfaceHold: the Filippov solution) and restarts past it: `switched`, and
-  // `switch_work` is its own work with the held loads [J].
+  // `switch_work` is its own work from s0 with the held loads [J] (NewmarkStepper.
+  // end_state). The step ends at t1 = s0.t + dt.
   int solve(const Scheme &scheme, const State &s0, double dt, State &s1, int &iters);
   int why_kind = 0;                 // the last failure: its Outcome,
   double why_t1 = 0.0, why_dt = 0.0;   // the time it aimed at [s] and its step [s]
@@ -83,10 +132,11 @@ class Newton {
  private:
   void iterate(const Scheme &scheme, const State &s0, double dt);
   bool residual(double t1, bool have_corr);
-  bool converged(bool have_corr) const;
+  bool converged(bool have_corr);
   void accept(double t1, State &s1);
-  double roundoff(int i) const;
-  bool above_roundoff(int gi, double level) const;
+  void roundoff_sizes();
+  double roundoff(int i);
+  bool above_roundoff(int gi, double level);
   // the hold on a switching surface (SurfaceHold)
   bool cycles() const;
   bool start_hold();
@@ -117,10 +167,17 @@ class Newton {
   std::vector<uint8_t> bits_;       // the discrete state of the iterate
   std::vector<double> floors_;      // each group's force level seen so far, times 1e-6
   Vec delta_, corr_, q1_, v1_, a1_, fc_, fn_, r_, Ma_, Cv_, Kq_;
-  Vec ro_, acc_, qs_, absv_, tmp_, tmp2_;                 // exact mode's round-off sizes
+  Vec tw_[5];                       // the weighted terms of a balance (Scheme::balance)
+  const double *terms_[5] = {};     // the residual's five terms: the iterate's or tw_
+  const Balance *balance_ = nullptr;
+  // the iterate's round-off sizes (made when the test first needs them), and in the exact
+  // mode the round-off level of every entry
+  Vec acc_, vel_, pos_, ro_, tmp_, tmp2_;
+  bool sizes_made_ = false;
+  const Scheme *scheme_ = nullptr;  // the (sub-)step being solved: its s0 and dt
+  const State *s0_ = nullptr;
+  double dt_ = 0.0;
   std::vector<double> g_res_, g_scale_, g_corr_, g_delta_;   // per group, this iterate
-  const State *s0_ = nullptr;       // the step the round-off sizes refer to
-  RoundoffSizes sizes_;
 };
 
 // Why a step failed even after its halvings (gk_status's fail_* and why_* of kind 1).
@@ -132,7 +189,8 @@ struct StepFailure {
   double why_load = 0.0, why_hi = 0.0;   // NO_REGIME: the load needed and its bound [N]
 };
 
-// One nominal step, or two half steps (recursively) when it fails (integrate's _advance).
+// One nominal step, or two half steps (recursively) when it fails (integrate's _advance),
+// each step the scheme's (gk_spec.scheme).
 class Stepper {
  public:
   void build(Model &model, LinearSolver &solver, const gk_spec &sp);
@@ -146,7 +204,12 @@ class Stepper {
   double work = 0.0;
 
  private:
-  Newmark scheme_;
+  // One step of the scheme from s over dt into out (NewmarkStepper.step,
+  // GeneralizedAlphaStepper.step): Newton's outcome and the iterations.
+  int step(const State &s, double dt, State &out, int &iters);
+  int32_t scheme_ = GK_SCHEME_NEWMARK;
+  Newmark newmark_;
+  GeneralizedAlpha alpha_;
   Newton newton_;
   Model *m_ = nullptr;
   std::vector<State> pool_;          // scratch states for the halving recursion

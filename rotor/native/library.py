@@ -13,7 +13,9 @@ SOURCES = tuple(f"rotor/kernel/{f}" for f in (
     "abi.cpp", "elements.cpp", "elements.h", "gears_kernel.h", "gk_records.h", "linalg.cpp",
     "linalg.h", "model.cpp", "model.h", "numeric.h", "recorder.cpp", "recorder.h", "run.cpp",
     "run.h", "solver.cpp", "solver.h", "step.cpp", "step.h"))
-ABI_VERSION = 9            # GK_ABI_VERSION of gears_kernel.h
+ABI_VERSION = 10           # GK_ABI_VERSION of gears_kernel.h
+# enum gk_scheme of gears_kernel.h: the schemes the kernel runs, by their SCHEMES names
+SCHEME_CODES = {"newmark": 0, "generalized-alpha": 1}
 REBUILD = "rebuild it (./gears or cmake --build build)"
 
 
@@ -44,7 +46,9 @@ class GkSpec(ctypes.Structure):
                 ("n_nl", ctypes.c_int32), ("nl_at", ctypes.c_void_p),
                 ("n_sig_ops", ctypes.c_int32), ("sig_at", ctypes.c_void_p),
                 ("n_signals", ctypes.c_int32),
-                ("beta", ctypes.c_double), ("gamma", ctypes.c_double), ("rtol", ctypes.c_double),
+                ("scheme", ctypes.c_int32),
+                ("beta", ctypes.c_double), ("gamma", ctypes.c_double),
+                ("rho_inf", ctypes.c_double), ("rtol", ctypes.c_double),
                 ("max_iterations", ctypes.c_int32), ("max_halvings", ctypes.c_int32),
                 ("energy_gain_limit", ctypes.c_double),
                 ("t0", ctypes.c_double), ("dt", ctypes.c_double), ("t_end", ctypes.c_double),

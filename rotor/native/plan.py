@@ -14,8 +14,9 @@ from typing import Callable, Optional
 import numpy as np
 
 from ..elements import Bearing
+from ..integrators.generalized_alpha import alpha_parameters
 from ..integrators.newton import dof_groups
-from .library import NativeUnsupported, load
+from .library import SCHEME_CODES, NativeUnsupported, load
 from .records import QUANTITIES, KernelRecords, _csr
 from .run import _run
 
@@ -31,8 +32,10 @@ class Plan:
     n_sig_ops: int
     solver: str
     n_perm: int
-    beta: float
-    gamma: float
+    scheme: str          # a name of rotor.integrators.SCHEMES that the kernel runs
+    beta: float          # the scheme's Newmark parameters (generalized-alpha's from
+    gamma: float         # rho_inf)
+    rho_inf: float       # generalized-alpha's spectral radius at infinite frequency
     rtol: float
     max_iterations: int
 
@@ -46,15 +49,22 @@ class Plan:
 def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, probes=(),
             rtol: float = 1e-8, max_iterations: int = 30, beta: float = 0.25,
             gamma: float = 0.5, dt: Optional[float] = None, solver: str = "auto",
-            exact: bool = False) -> Plan:
+            exact: bool = False, rho_inf: float = 0.9) -> Plan:
     """Serialise ``model`` for the kernel, or raise :class:`NativeUnsupported` naming what
     the kernel does not implement. ``probes`` are the Recorder's (name, row, quantity);
     ``dt`` [s] (the nominal step) only helps choose the solver.
+
+    ``scheme``: 'newmark' (with ``beta`` and ``gamma``) or 'generalized-alpha' (with
+    ``rho_inf`` in [0, 1], as GeneralizedAlphaStepper), with the Python steppers' ``rtol``
+    and ``max_iterations``.
 
     ``exact``: evaluate with numpy's own arithmetic (BLAS ddot and dgemv on dense rows and
     matrices, the dense LU per state), so that the run is bit for bit the Python engine's
     on this machine and BLAS; slower (O(n^2) per iteration), for verification."""
     _check_run(scheme, coupling, solver)
+    rho_inf = float(rho_inf)
+    if scheme == "generalized-alpha":
+        _, _, gamma, beta = alpha_parameters(rho_inf)     # ValueError outside [0, 1]
     load()
     M, C, K = _matrices(model)
     kernel = KernelRecords(model.n, exact)
@@ -66,8 +76,8 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
         raise ValueError("the exact mode uses the dense solver")
     split = None
     if solver in ("auto", "woodbury") and not exact:
-        split = _split_base(model, dt or 1e-5, beta, gamma, kernel.tangent_slots,
-                            force=solver == "woodbury")
+        split = _split_base(model, _coefficients(scheme, dt or 1e-5, beta, gamma, rho_inf),
+                            kernel.tangent_slots, force=solver == "woodbury")
     chosen, n_perm = "dense", 0
     if split is not None:
         arrays.update(_woodbury_arrays(kernel, *split))
@@ -81,13 +91,14 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
     # The kernel reads raw pointers: every array C-contiguous (a reversed view is not).
     arrays = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
     return Plan(model, arrays, kernel.names, len(kernel.nl_at), len(kernel.sig_at), chosen,
-                n_perm, beta, gamma, rtol, max_iterations)
+                n_perm, scheme, float(beta), float(gamma), rho_inf, rtol, max_iterations)
 
 
 def _check_run(scheme: str, coupling: Optional[str], solver: str) -> None:
-    if scheme != "newmark":
+    if scheme not in SCHEME_CODES:
+        runs = ", ".join(repr(s) for s in SCHEME_CODES)
         raise NativeUnsupported(f"scheme {scheme!r} is Python-only (the native kernel runs "
-                                "'newmark')")
+                                f"{runs})")
     if coupling not in (None, "condensed"):
         raise NativeUnsupported(f"housing.coupling = {coupling!r} is Python-only (the native "
                                 "kernel runs the condensed coupling)")
@@ -229,15 +240,24 @@ def _groups(names) -> np.ndarray:
     return out
 
 
-def _split_base(model, dt: float, beta: float, gamma: float, tangent_slots: int,
-                force: bool = False):
-    """The Woodbury split of K_eff = K + cC C + cM M: a base (every linear term but the
-    bearings that sit in a housing seat) and the housed bearings' rank-one terms
-    (u, w, k, c). Returns (base pattern mask, K_b, C_b, M, terms) or None when the base
-    would not be cheaper than the dense matrix (unless ``force``; ``tangent_slots``: the
-    elements' rank-one tangent terms, which cost as much each). K_b and C_b are exact
-    (what is left of the housed bearings' entries is cancellation residue, set to zero):
-    the residual uses them; the factorization uses them on the pattern ``keep``."""
+def _coefficients(scheme: str, dt: float, beta: float, gamma: float, rho_inf: float):
+    """The (cK, cC, cM) of every K_eff the scheme factors at the nominal step dt [s]: the
+    Python steppers' ``coefficients``."""
+    if scheme == "generalized-alpha":
+        am, af, gamma, beta = alpha_parameters(rho_inf)
+        return [(1.0 - af, (1.0 - af) * gamma / (beta * dt), (1.0 - am) / (beta * dt * dt))]
+    return [(1.0, gamma / (beta * dt), 1.0 / (beta * dt * dt))]
+
+
+def _split_base(model, coefficients, tangent_slots: int, force: bool = False):
+    """The Woodbury split of K_eff = cK K + cC C + cM M (``coefficients``: the scheme's
+    (cK, cC, cM), one or more): a base (every linear term but the bearings that sit in a
+    housing seat) and the housed bearings' rank-one terms (u, w, k, c). Returns (base
+    pattern mask, K_b, C_b, M, terms) or None when the base would not be cheaper than the
+    dense matrix (unless ``force``; ``tangent_slots``: the elements' rank-one tangent
+    terms, which cost as much each). K_b and C_b are exact (what is left of the housed
+    bearings' entries is cancellation residue, set to zero): the residual uses them; the
+    factorization uses them on the pattern ``keep``, the union over the coefficients."""
     lay = model.layout
     K_b = np.array(model.K, float)
     C_b = np.array(model.C, float)
@@ -262,12 +282,13 @@ def _split_base(model, dt: float, beta: float, gamma: float, tangent_slots: int,
     # What is left of a housed bearing's entries is cancellation residue.
     K_b[np.abs(K_b) <= 1e-13 * sizeK] = 0.0
     C_b[np.abs(C_b) <= 1e-13 * sizeC] = 0.0
-    cC, cM = gamma / (beta * dt), 1.0 / (beta * dt * dt)
-    A = np.abs(K_b) + cC * np.abs(C_b) + cM * np.abs(M)
-    d = np.sqrt(np.diag(A))
-    # Entries below 1e-14 of the diagonal scale change the factors at round-off level only
-    # (such as the 1e-17 torsion parts of a disk's diametral rows on a skew shaft).
-    keep = A > 1e-14 * np.outer(d, d)
+    keep = np.zeros(K_b.shape, bool)
+    for cK, cC, cM in coefficients:
+        A = cK * np.abs(K_b) + cC * np.abs(C_b) + cM * np.abs(M)
+        d = np.sqrt(np.diag(A))
+        # Entries below 1e-14 of the diagonal scale change the factors at round-off level
+        # only (such as the 1e-17 torsion parts of a disk's diametral rows on a skew shaft).
+        keep |= A > 1e-14 * np.outer(d, d)
     np.fill_diagonal(keep, True)
     n = model.n
     i, j = np.nonzero(keep)

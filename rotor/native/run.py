@@ -14,7 +14,7 @@ from ..integrators.base import (ENERGY_GAIN_LIMIT, IntegrationError, RunStats, i
 from .. import stop
 from ..integrators.newton import diverged, no_convergence, no_regime
 from ..sampling import max_samples
-from .library import ABI_VERSION, GkSpec, GkStatus, NativeUnsupported, load
+from .library import ABI_VERSION, SCHEME_CODES, GkSpec, GkStatus, NativeUnsupported, load
 
 
 @dataclass
@@ -72,8 +72,9 @@ def _run(plan, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0,
                   n_groups=int(plan.arrays["group"].max()) + 1,
                   n_rows=len(plan.arrays["row_ptr"]) - 1,
                   records_size=plan.arrays["records"].size, n_nl=plan.n_nl,
-                  n_sig_ops=plan.n_sig_ops, n_signals=len(plan.names), beta=plan.beta,
-                  gamma=plan.gamma, rtol=plan.rtol, max_iterations=plan.max_iterations,
+                  n_sig_ops=plan.n_sig_ops, n_signals=len(plan.names),
+                  scheme=SCHEME_CODES[plan.scheme], beta=plan.beta, gamma=plan.gamma,
+                  rho_inf=plan.rho_inf, rtol=plan.rtol, max_iterations=plan.max_iterations,
                   max_halvings=int(max_halvings), energy_gain_limit=float(ENERGY_GAIN_LIMIT),
                   t0=float(t0), dt=float(dt), t_end=float(t_end), last_h=float(last_h),
                   n_steps=n_steps, sample_interval=float(sample_interval),
@@ -145,7 +146,7 @@ def _result(plan, status: GkStatus, stats: RunStats, out: _Output):
     both attached."""
     recording, stats = _recording(plan, status, stats, out)
     if status.state == 2:
-        exc = _failure(status, plan.max_iterations)
+        exc = _failure(status, plan.scheme, plan.max_iterations)
         stats.status, stats.message = "failed", str(exc)
         exc.stats = stats
         exc.recording = recording
@@ -179,7 +180,7 @@ def _fill_stats(stats: RunStats, st: GkStatus) -> None:
     stats.t_end = float(st.t)
 
 
-def _failure(st: GkStatus, max_iterations: int) -> IntegrationError:
+def _failure(st: GkStatus, scheme: str, max_iterations: int) -> IntegrationError:
     """The IntegrationError integrate() raises for the same failure, word for word (the
     messages of rotor.integrators.base and .newton)."""
     if st.fail_kind == 2:
@@ -187,8 +188,8 @@ def _failure(st: GkStatus, max_iterations: int) -> IntegrationError:
     if st.fail_kind == 3:
         return non_finite_energy(st.fail_t)
     if st.fail_kind == 4:
-        return unstable(st.fail_t, st.fail_E, st.fail_gain, "newmark")
-    label = "newmark: "
+        return unstable(st.fail_t, st.fail_E, st.fail_gain, scheme)
+    label = f"{scheme}: "        # the Equations' label of the stepper named so
     if st.why_kind == 1:
         why = diverged(label, "non-finite unbalanced force", st.why_t1, st.why_dt)
     elif st.why_kind == 3:
