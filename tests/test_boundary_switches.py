@@ -159,15 +159,17 @@ def test_a_damped_onset_on_a_boundary_stays_within_the_fixed_step_scatter(errors
 
 @pytest.mark.parametrize("engine", ["native", "native-exact"])
 @pytest.mark.parametrize("case", sorted(CASES))
-@pytest.mark.parametrize("scheme", ["newmark", "generalized-alpha"])
+@pytest.mark.parametrize("scheme", ["newmark", "generalized-alpha", "bathe"])
 def test_both_engines_agree_on_the_boundary_cases(scheme, case, engine):
     """The native kernel with each scheme it runs, on every case and offset: the probe
     within 1e-9 of its peak from the Python engine's, and bit for bit in the exact mode.
-    The damped mesh is held on its surface at offsets -1e-9 and -1e-3."""
+    The damped mesh is held on its surface at offsets -1e-9 (every scheme; Bathe in its
+    backward-Euler sub-step) and, for Bathe's trapezoidal sub-step, 0.5 - 1e-9 (its half
+    step's end)."""
     ok, why = native.available()
     if not ok:
         pytest.fail(f"the native kernel is not built: {why}")
-    for off in OFFSETS:
+    for off in OFFSETS + ((0.5 - 1e-9,) if scheme == "bathe" else ()):
         _, x_py = run(case, scheme, off)
         _, x_nat = run(case, scheme, off, engine=engine)
         assert x_nat.shape == x_py.shape
@@ -247,7 +249,7 @@ def test_the_round_number_scene_runs_through_its_first_contact(scheme, dt):
 
 
 @pytest.mark.parametrize("engine", ["native", "native-exact"])
-@pytest.mark.parametrize("scheme", ["newmark", "generalized-alpha"])
+@pytest.mark.parametrize("scheme", ["newmark", "generalized-alpha", "bathe"])
 def test_the_round_number_scene_runs_natively_as_in_python(scheme, engine):
     """The same scene (dt = 10 us, each scheme the kernel runs; each holds a step on the
     contact's surface) with the compiled kernel: every recorded signal within 1e-9 of its

@@ -1,7 +1,7 @@
 """The native kernel (rotor/kernel, rotor/native.py) against the Python engine.
 
 Reference: the Python engine (rotor.integrators.integrate with the scene's stepper,
-NewmarkStepper or GeneralizedAlphaStepper, and coupling.run.results.Recorder),
+NewmarkStepper, GeneralizedAlphaStepper or BatheStepper, and coupling.run.results.Recorder),
 run on the same scenes; the scenes of the gear pair, grinder-rigid and the coupled grinder
 run with every scheme the kernel runs (SCHEMES). Tolerance: every recorded signal
 within 1e-9 of its peak, identical time grids, step, halving and factorization counts,
@@ -90,7 +90,8 @@ def short(scene, t_end, **solver):
 
 ENGINES = ["native", "native-exact"]
 # The schemes the kernel runs (rotor.native.library.SCHEME_CODES), as scene settings.
-SCHEMES = {"newmark": {}, "generalized-alpha": {"scheme": "generalized-alpha"}}
+SCHEMES = {"newmark": {}, "generalized-alpha": {"scheme": "generalized-alpha"},
+           "bathe": {"scheme": "bathe"}}
 
 _PYTHON_RUNS: dict = {}
 
@@ -276,7 +277,8 @@ def test_a_diverging_run_stops_with_the_same_message_and_partial_results(scheme,
     """gear-pair with one Newton iteration allowed per step: the first impact cannot
     converge, the step is halved ``halvings`` times and the run stops. Both engines stop
     at the same step with the same message (halvings = 0: 'halving is off'; the scheme's
-    label), and the partial results agree and are finite."""
+    label, Bathe's naming its sub-step: the trapezoidal one at dt, the backward-Euler one
+    after two halvings), and the partial results agree and are finite."""
     scene = short(load_scene("gear-pair"), 0.06, max_iterations=1, max_halvings=halvings,
                   **SCHEMES[scheme])
     msg_py, py, ps = _failing(scene)
@@ -284,6 +286,8 @@ def test_a_diverging_run_stops_with_the_same_message_and_partial_results(scheme,
     assert msg_nat == msg_py
     assert "did not converge" in msg_py and f": {scheme}" in msg_py
     assert ("halving is off" in msg_py) == (halvings == 0)
+    if scheme == "bathe":
+        assert ("trapezoidal" if halvings == 0 else "backward-Euler") in msg_py
     assert nat.meta["engine"] == engine and ns.status == "failed"
     assert_same_run(py, ps, nat, ns)
 
@@ -294,7 +298,8 @@ def test_an_unstable_run_stops_at_the_same_step_with_the_same_energy_message(sch
     """gear-pair with a 1e11 N/m contact at dt = 10 us: the stiff impacts are stepped over
     and the scheme makes energy; after 407 steps the energy exceeds twice its budget and
     both engines stop there with the same message (the energy and its ratio to the budget
-    in it, the schemes it suggests), and the same finite partial results."""
+    in it, the schemes it suggests), and the same finite partial results. (Bathe's scheme,
+    L-stable, runs this scene through.)"""
     base = load_scene("gear-pair")
     gear = dataclasses.replace(base.gears[0], contact_stiffness_N_per_m=1e11)
     scene = short(dataclasses.replace(base, gears=(gear,)), 0.02, **SCHEMES[scheme])
@@ -336,7 +341,8 @@ def test_prepare_refuses_an_unknown_motor_law():
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_both_linear_solvers_give_the_same_run(scheme):
     """The Woodbury solver (base LU + rank-one terms) and the dense LU per state give the
-    same coupled run to round-off, and the same counts, for every scheme."""
+    same coupled run to round-off, and the same counts, for every scheme (Bathe's two
+    sub-steps: two bases per step length)."""
     from coupling.scene.build import build_rotor
     from coupling.run.simulate import probes_of
 

@@ -4,7 +4,7 @@
  * gk_spec (rotor/native/plan.py fills it; gk_records.h describes the records), allocates
  * the output buffers, and calls gk_run repeatedly (each call advances until a wall-time
  * budget is spent, so that Python can report progress); the kernel runs the whole time
- * loop (Newmark or generalized-alpha) in between, with no call back into Python.
+ * loop (Newmark, generalized-alpha or Bathe) in between, with no call back into Python.
  *
  * Units: SI throughout, as in the Python engine (time [s], the model's DOFs).
  */
@@ -19,12 +19,20 @@
 extern "C" {
 #endif
 
-#define GK_ABI_VERSION 10
+#define GK_ABI_VERSION 11
 
 /* gk_spec.scheme: the time-integration scheme (rotor.integrators.SCHEMES' names) */
 enum gk_scheme {
   GK_SCHEME_NEWMARK = 0,             /* "newmark": beta, gamma */
-  GK_SCHEME_GENERALIZED_ALPHA = 1    /* "generalized-alpha": rho_inf */
+  GK_SCHEME_GENERALIZED_ALPHA = 1,   /* "generalized-alpha": rho_inf */
+  GK_SCHEME_BATHE = 2                /* "bathe": trapezoidal half step, then 3-point BDF */
+};
+
+/* gk_status.why_substep: the sub-step of a scheme that failed */
+enum gk_substep {
+  GK_SUBSTEP_STEP = 0,               /* a one-stage scheme's step */
+  GK_SUBSTEP_TRAPEZOIDAL = 1,        /* Bathe's first sub-step */
+  GK_SUBSTEP_BACKWARD_EULER = 2      /* Bathe's second sub-step */
 };
 
 /* The library's exported functions (everything else in it is internal). */
@@ -136,6 +144,7 @@ typedef struct gk_status {
                                     surface */
   int32_t fail_depth;
   int32_t dense_fallbacks;       /* factorizations of solver 1 that fell back to dense */
+  int32_t why_substep;           /* gk_substep: where the innermost failure was */
   double fail_t;                 /* kind 1: start of the failing sub-step; kind 2: t1 */
   double fail_dt;                /* the failing sub-step's dt */
   double why_t1, why_dt;         /* the innermost failure's t1 and dt */

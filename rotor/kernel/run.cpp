@@ -82,6 +82,7 @@ bool Run::step(State &next) {
     st.why_dt = f.why_dt;
     st.why_load = f.why_load;
     st.why_hi = f.why_hi;
+    st.why_substep = f.sub;
     return false;
   }
   next.t = t1;

@@ -1,6 +1,6 @@
-// GEARS native time-stepping kernel: an implicit scheme (Newmark's average acceleration
-// or generalized-alpha) iterated to a small unbalanced force, the whole time loop of a
-// serialised RotorModel (rotor/native).
+// GEARS native time-stepping kernel: an implicit scheme (Newmark's average acceleration,
+// generalized-alpha or Bathe's composite scheme) iterated to a small unbalanced force, the
+// whole time loop of a serialised RotorModel (rotor/native).
 //
 // It is a transcription of the Python reference, and follows it operation by operation
 // where the order of floating-point operations is cheap to keep:
@@ -10,8 +10,8 @@
 //                                factorization per (scheme's tag, dt, discrete state),
 //                                relative test per DOF group with the round-off floor and
 //                                the scale floor, SurfaceHold (step.cpp, solver.cpp)
-//   rotor/integrators/newmark.py, generalized_alpha.py: the schemes' hooks and steps
-//                                (step.cpp)
+//   rotor/integrators/newmark.py, generalized_alpha.py, bathe.py: the schemes' hooks and
+//                                steps (step.cpp)
 //   rotor/elements.py, rotor/gear.py, coupling/modal_housing.py: the force laws
 //                                (elements.cpp), each built from its record (gk_records.h)
 //   rotor/model.py               RotorModel: forces, potential, energy (model.cpp)

@@ -32,8 +32,9 @@ struct Coefficients {
 };
 
 // Which K_eff family a (sub-)step factors (newton.py Equations.tag): each keeps its own
-// factors and is cleared on its own, as the Python core's per-tag caches.
-enum FactorTag { TAG_NEWMARK = 0, TAG_ALPHA = 1, N_TAGS = 2 };
+// factors and is cleared on its own, as the Python core's per-tag caches; Bathe's two
+// sub-steps have two K_eff for one step length.
+enum FactorTag { TAG_NEWMARK = 0, TAG_ALPHA = 1, TAG_BDF = 2, N_TAGS = 3 };
 
 // Solver 1, per dt: the base factorization and A^-1 u of every candidate rank-one column.
 struct DtContext {

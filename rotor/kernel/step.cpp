@@ -1,5 +1,5 @@
-// GEARS kernel: the step (step.h): the schemes' hooks (Newmark, generalized-alpha), the
-// Newton iteration, the halving and the energy audit.
+// GEARS kernel: the step (step.h): the schemes' hooks (Newmark, generalized-alpha, Bathe's
+// backward-Euler sub-step), the Newton iteration, the halving and the energy audit.
 
 #include "step.h"
 
@@ -113,6 +113,48 @@ void GeneralizedAlpha::sizes(const State &s0, double dt, const double *delta,
                  c_a * std::fabs(a0[i]);
     out.vel[i] = w_f * std::fabs(v1[i]) + af * std::fabs(v0[i]);
     out.pos[i] = std::fabs(q0[i]) + w_f * std::fabs(delta[i]);
+  }
+}
+
+// ------------------------------------------------ Bathe's three-point backward Euler
+void BackwardEuler3::predict(const State &s0, double dt, double *delta) const {
+  const double h = 0.5 * dt, half_h2 = 0.5 * h * h;
+  const double *vh = half->v.data(), *ah = half->a.data();
+  const int n = (int)s0.q.size();
+  for (int i = 0; i < n; ++i) delta[i] = h * vh[i] + half_h2 * ah[i];
+}
+
+void BackwardEuler3::kinematics(const State &s0, double dt, const double *delta, double *q1,
+                                double *v1, double *a1) const {
+  const double *q0 = s0.q.data(), *v0 = s0.v.data();
+  const double *qh = half->q.data(), *vh = half->v.data();
+  const int n = (int)s0.q.size();
+  for (int i = 0; i < n; ++i) {
+    q1[i] = qh[i] + delta[i];
+    // 3 delta - (q_h - q0) is q0 - 4 q_h + 3 q1 with round-off at the step's size
+    v1[i] = (3.0 * delta[i] - (qh[i] - q0[i])) / dt;
+    a1[i] = (v0[i] - 4.0 * vh[i] + 3.0 * v1[i]) / dt;
+  }
+}
+
+Coefficients BackwardEuler3::matrix(double dt) const {
+  Coefficients co;
+  co.cK = 1.0;
+  co.cC = 3.0 / dt;
+  co.cM = 9.0 / (dt * dt);
+  return co;
+}
+
+void BackwardEuler3::sizes(const State &s0, double dt, const double *delta, const double *v1,
+                           const Sizes &out) const {
+  const double *q0 = s0.q.data(), *v0 = s0.v.data();
+  const double *qh = half->q.data(), *vh = half->v.data();
+  const int n = (int)s0.q.size();
+  for (int i = 0; i < n; ++i) {
+    const double vel = (3.0 * std::fabs(delta[i]) + std::fabs(qh[i] - q0[i])) / dt;
+    out.vel[i] = vel;
+    out.acc[i] = (std::fabs(v0[i]) + 4.0 * std::fabs(vh[i]) + 3.0 * vel) / dt;
+    out.pos[i] = std::fabs(qh[i]) + std::fabs(delta[i]);
   }
 }
 
@@ -515,19 +557,35 @@ void Stepper::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
       if (!(sp.rho_inf >= 0.0 && sp.rho_inf <= 1.0)) throw Refusal("rho_inf outside [0, 1]");
       alpha_ = GeneralizedAlpha(sp.rho_inf);
       break;
+    case GK_SCHEME_BATHE: newmark_ = Newmark(0.25, 0.5); break;   // BatheStepper's
     default: throw Refusal("unknown scheme " + std::to_string(scheme_));
   }
   newton_.build(model, solver, sp);
   pool_.resize(sp.max_halvings + 2);
   for (State &s : pool_) s.resize(model.n);
+  half_.resize(model.n);
 }
 
 int Stepper::step(const State &s, double dt, State &out, int &iters) {
+  sub_ = GK_SUBSTEP_STEP;
+  if (scheme_ == GK_SCHEME_NEWMARK) return newton_.solve(newmark_, s, dt, out, iters);
   if (scheme_ == GK_SCHEME_GENERALIZED_ALPHA) {
     alpha_.pose(*m_, s);
     return newton_.solve(alpha_, s, dt, out, iters);
   }
-  return newton_.solve(newmark_, s, dt, out, iters);
+  // Bathe: the trapezoidal rule over the first half (restarting past a surface there),
+  // then three-point backward Euler from (s, the half step) to s.t + dt. A switch at the
+  // end books the work from s (BatheStepper.step: its end_state(s0, ...)).
+  int half_iters = 0, bdf_iters = 0;
+  sub_ = GK_SUBSTEP_TRAPEZOIDAL;
+  int r = newton_.solve(newmark_, s, 0.5 * dt, half_, half_iters);
+  if (r != Newton::CONVERGED) return r;
+  sub_ = GK_SUBSTEP_BACKWARD_EULER;
+  bdf_.half = &half_;
+  r = newton_.solve(bdf_, s, dt, out, bdf_iters);
+  if (r != Newton::CONVERGED) return r;
+  iters = half_iters + bdf_iters;
+  return r;
 }
 
 bool Stepper::advance(const State &s, double dt, int halvings_left, int depth, State &out,
@@ -557,6 +615,7 @@ bool Stepper::advance(const State &s, double dt, int halvings_left, int depth, S
     failure.why_dt = newton_.why_dt;
     failure.why_load = newton_.why_load;
     failure.why_hi = newton_.why_hi;
+    failure.sub = sub_;
     return false;
   }
   ++halvings;

@@ -1,12 +1,13 @@
 // GEARS kernel: the step (step.cpp). The Newton iteration of one (sub-)step, driven by a
-// scheme's coefficients and hooks; the schemes: Newmark's average acceleration and
-// generalized-alpha; the halving of a step that fails; the energy audit.
+// scheme's coefficients and hooks; the schemes: Newmark's average acceleration,
+// generalized-alpha and Bathe's composite scheme; the halving of a step that fails; the
+// energy audit.
 //
 // Transcribed from rotor/integrators/newton.py (NewtonCore.solve: increment form,
 // modified Newton, the relative test per DOF group with the round-off and scale floors,
 // the SurfaceHold on a switching surface), newmark.py (NewmarkStepper), generalized_alpha.py
-// (GeneralizedAlphaStepper) and rotor/integrators/base.py (integrate's _advance and
-// EnergyAudit).
+// (GeneralizedAlphaStepper), bathe.py (BatheStepper) and rotor/integrators/base.py
+// (integrate's _advance and EnergyAudit).
 #ifndef GEARS_KERNEL_STEP_H
 #define GEARS_KERNEL_STEP_H
 
@@ -38,7 +39,8 @@ struct Balance {
 // (newton.py Equations): the iteration works on the increment delta = q1 - q_ref with the
 // scheme's predictor, kinematics, K_eff coefficients and round-off sizes, and on the
 // balance r = t_c + t_n - t_M - t_C - t_K of its terms. Newmark's terms are the iterate's
-// own; generalized-alpha's weigh the old state's into them (balance()).
+// own; generalized-alpha's weigh the old state's into them (balance()); Bathe's
+// backward-Euler sub-step refers to the half step (its own member) beside s0.
 class Scheme {
  public:
   virtual ~Scheme() = default;
@@ -60,7 +62,9 @@ class Scheme {
 // Newmark's method in the increment (NewmarkStepper.kinematics, .predict, ._roundoff):
 //   a1 = (delta - dt v0) / (beta dt^2) - (1 / (2 beta) - 1) a0
 //   v1 = v0 + dt ((1 - gamma) a0 + gamma a1)
-// from a1 = a0; K_eff = K + gamma / (beta dt) C + M / (beta dt^2).
+// from a1 = a0; K_eff = K + gamma / (beta dt) C + M / (beta dt^2). Also Bathe's
+// trapezoidal sub-step (beta = 1/4, gamma = 1/2 over dt / 2; BatheStepper._roundoff is
+// Newmark's).
 class Newmark final : public Scheme {
  public:
   Newmark(double beta = 0.25, double gamma = 0.5) : beta_(beta), gamma_(gamma) {}
@@ -104,6 +108,23 @@ class GeneralizedAlpha final : public Scheme {
   Newmark newmark_;
   Balance balance_;
   Vec Ma0_;
+};
+
+// Bathe's second sub-step, three-point backward Euler from (t0, t_h) to t1 = t0 + dt
+// (BatheStepper._bdf_equations, ._bdf_kinematics, ._roundoff_bdf):
+//   v1 = (3 delta - (q_h - q0)) / dt,   a1 = (v0 - 4 v_h + 3 v1) / dt,
+// in the increment delta = q1 - q_h, from a quadratic extrapolation of the half step;
+// K_eff = K + 3 C / dt + 9 M / dt^2.
+class BackwardEuler3 final : public Scheme {
+ public:
+  const State *half = nullptr;      // the trapezoidal sub-step's end (t_h = t0 + dt / 2)
+  FactorTag tag() const override { return TAG_BDF; }
+  void predict(const State &s0, double dt, double *delta) const override;
+  void kinematics(const State &s0, double dt, const double *delta, double *q1, double *v1,
+                  double *a1) const override;
+  Coefficients matrix(double dt) const override;
+  void sizes(const State &s0, double dt, const double *delta, const double *v1,
+             const Sizes &out) const override;
 };
 
 // The Newton iteration of one (sub-)step (newton.py NewtonCore): from s0 over dt into s1,
@@ -187,6 +208,7 @@ struct StepFailure {
   int why_kind = 0;                  // Newton's outcome there
   double why_t1 = 0.0, why_dt = 0.0;
   double why_load = 0.0, why_hi = 0.0;   // NO_REGIME: the load needed and its bound [N]
+  int sub = 0;                       // GK_SUBSTEP_*: which of the scheme's sub-steps
 };
 
 // One nominal step, or two half steps (recursively) when it fails (integrate's _advance),
@@ -205,11 +227,15 @@ class Stepper {
 
  private:
   // One step of the scheme from s over dt into out (NewmarkStepper.step,
-  // GeneralizedAlphaStepper.step): Newton's outcome and the iterations.
+  // GeneralizedAlphaStepper.step, BatheStepper.step): Newton's outcome, the iterations
+  // (over both of Bathe's sub-steps) and, failed, the sub-step that failed (sub_).
   int step(const State &s, double dt, State &out, int &iters);
   int32_t scheme_ = GK_SCHEME_NEWMARK;
-  Newmark newmark_;
+  Newmark newmark_;                  // also Bathe's trapezoidal sub-step
   GeneralizedAlpha alpha_;
+  BackwardEuler3 bdf_;
+  State half_;                       // Bathe's state at the half step
+  int sub_ = 0;                      // GK_SUBSTEP_* of the last step's failure
   Newton newton_;
   Model *m_ = nullptr;
   std::vector<State> pool_;          // scratch states for the halving recursion

@@ -3,20 +3,20 @@ compiled kernel (rotor/kernel, built by CMake into ``build/libgears_kernel.so``)
 runs the whole time loop with no Python call per step.
 
 The kernel is a transcription of the Python reference (rotor/integrators/base.py
-``integrate``, the Newton core of newton.py and the steppers of newmark.py and
-generalized_alpha.py, the force laws of rotor/elements.py,
+``integrate``, the Newton core of newton.py and the steppers of newmark.py,
+generalized_alpha.py and bathe.py, the force laws of rotor/elements.py,
 rotor/gear.py and the housing's motor reaction, the Recorder of coupling/run/results.py, with the sampling rule of rotor/sampling.py); the
 Python engine stays the reference and the two agree to round-off.
 
 What the kernel runs (anything else raises :class:`NativeUnsupported`, whose message names
 the element or scheme, so that the caller falls back to Python and says why):
 
-- the schemes ``newmark`` (average acceleration) and ``generalized-alpha`` (with the
-  scene's rho_inf), with the rtol / max_iterations / max_halvings of the scene, the energy
-  audit, the halving and the hold on a switching surface as in Python, and the condensed
-  housing (its modal coordinates are just more linear DOFs of M, C, K); not
-  ``newmark-events``, ``bathe``, nor the partitioned couplings ``fixed-point`` and
-  ``aitken``;
+- the schemes ``newmark`` (average acceleration), ``generalized-alpha`` (with the scene's
+  rho_inf) and ``bathe`` (the trapezoidal half step, then three-point backward Euler), with
+  the rtol / max_iterations / max_halvings of the scene, the energy audit, the halving and
+  the hold on a switching surface as in Python, and the condensed housing (its modal
+  coordinates are just more linear DOFs of M, C, K); not ``newmark-events``, nor the
+  partitioned couplings ``fixed-point`` and ``aitken``;
 - nonlinear elements: gear impact (pitch errors none / paper / sinusoid / table, the
   no-pull clamp), bilinear axial bearings, quadratic losses, the motor (linear or table
   law, pulsation, switch-on time), the motor's reaction on the housing, disk unbalance,

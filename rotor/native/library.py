@@ -13,9 +13,9 @@ SOURCES = tuple(f"rotor/kernel/{f}" for f in (
     "abi.cpp", "elements.cpp", "elements.h", "gears_kernel.h", "gk_records.h", "linalg.cpp",
     "linalg.h", "model.cpp", "model.h", "numeric.h", "recorder.cpp", "recorder.h", "run.cpp",
     "run.h", "solver.cpp", "solver.h", "step.cpp", "step.h"))
-ABI_VERSION = 10           # GK_ABI_VERSION of gears_kernel.h
+ABI_VERSION = 11           # GK_ABI_VERSION of gears_kernel.h
 # enum gk_scheme of gears_kernel.h: the schemes the kernel runs, by their SCHEMES names
-SCHEME_CODES = {"newmark": 0, "generalized-alpha": 1}
+SCHEME_CODES = {"newmark": 0, "generalized-alpha": 1, "bathe": 2}
 REBUILD = "rebuild it (./gears or cmake --build build)"
 
 
@@ -87,6 +87,7 @@ class GkStatus(ctypes.Structure):
                 ("energy_scale_J", ctypes.c_double),
                 ("fail_kind", ctypes.c_int32), ("why_kind", ctypes.c_int32),
                 ("fail_depth", ctypes.c_int32), ("dense_fallbacks", ctypes.c_int32),
+                ("why_substep", ctypes.c_int32),
                 ("fail_t", ctypes.c_double), ("fail_dt", ctypes.c_double),
                 ("why_t1", ctypes.c_double), ("why_dt", ctypes.c_double),
                 ("why_load", ctypes.c_double), ("why_hi", ctypes.c_double),

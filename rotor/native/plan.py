@@ -33,8 +33,8 @@ class Plan:
     solver: str
     n_perm: int
     scheme: str          # a name of rotor.integrators.SCHEMES that the kernel runs
-    beta: float          # the scheme's Newmark parameters (generalized-alpha's from
-    gamma: float         # rho_inf)
+    beta: float          # the scheme's Newmark parameters (generalized-alpha's from rho_inf,
+    gamma: float         # Bathe's trapezoidal sub-step's 1/4 and 1/2)
     rho_inf: float       # generalized-alpha's spectral radius at infinite frequency
     rtol: float
     max_iterations: int
@@ -54,9 +54,9 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
     the kernel does not implement. ``probes`` are the Recorder's (name, row, quantity);
     ``dt`` [s] (the nominal step) only helps choose the solver.
 
-    ``scheme``: 'newmark' (with ``beta`` and ``gamma``) or 'generalized-alpha' (with
-    ``rho_inf`` in [0, 1], as GeneralizedAlphaStepper), with the Python steppers' ``rtol``
-    and ``max_iterations``.
+    ``scheme``: 'newmark' (with ``beta`` and ``gamma``), 'generalized-alpha' (with
+    ``rho_inf`` in [0, 1], as GeneralizedAlphaStepper) or 'bathe' (BatheStepper), with the
+    Python steppers' ``rtol`` and ``max_iterations``.
 
     ``exact``: evaluate with numpy's own arithmetic (BLAS ddot and dgemv on dense rows and
     matrices, the dense LU per state), so that the run is bit for bit the Python engine's
@@ -65,6 +65,8 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
     rho_inf = float(rho_inf)
     if scheme == "generalized-alpha":
         _, _, gamma, beta = alpha_parameters(rho_inf)     # ValueError outside [0, 1]
+    elif scheme == "bathe":
+        beta, gamma = 0.25, 0.5                           # its trapezoidal sub-step
     load()
     M, C, K = _matrices(model)
     kernel = KernelRecords(model.n, exact)
@@ -242,10 +244,14 @@ def _groups(names) -> np.ndarray:
 
 def _coefficients(scheme: str, dt: float, beta: float, gamma: float, rho_inf: float):
     """The (cK, cC, cM) of every K_eff the scheme factors at the nominal step dt [s]: the
-    Python steppers' ``coefficients``."""
+    Python steppers' ``coefficients`` (Bathe: its trapezoidal half step's and its
+    backward-Euler sub-step's, BatheStepper._bdf_equations)."""
     if scheme == "generalized-alpha":
         am, af, gamma, beta = alpha_parameters(rho_inf)
         return [(1.0 - af, (1.0 - af) * gamma / (beta * dt), (1.0 - am) / (beta * dt * dt))]
+    if scheme == "bathe":
+        h = 0.5 * dt
+        return [(1.0, 0.5 / (0.25 * h), 1.0 / (0.25 * h * h)), (1.0, 3.0 / dt, 9.0 / (dt * dt))]
     return [(1.0, gamma / (beta * dt), 1.0 / (beta * dt * dt))]
 
 

@@ -180,6 +180,13 @@ def _fill_stats(stats: RunStats, st: GkStatus) -> None:
     stats.t_end = float(st.t)
 
 
+# The Newton core's labels of the schemes' (sub-)steps (the Equations' label: newmark.py,
+# generalized_alpha.py, bathe.py), by gk_status.why_substep (enum gk_substep).
+_LABELS = {("newmark", 0): "newmark: ", ("generalized-alpha", 0): "generalized-alpha: ",
+           ("bathe", 1): "bathe, trapezoidal sub-step: ",
+           ("bathe", 2): "bathe, backward-Euler sub-step: "}
+
+
 def _failure(st: GkStatus, scheme: str, max_iterations: int) -> IntegrationError:
     """The IntegrationError integrate() raises for the same failure, word for word (the
     messages of rotor.integrators.base and .newton)."""
@@ -189,7 +196,7 @@ def _failure(st: GkStatus, scheme: str, max_iterations: int) -> IntegrationError
         return non_finite_energy(st.fail_t)
     if st.fail_kind == 4:
         return unstable(st.fail_t, st.fail_E, st.fail_gain, scheme)
-    label = f"{scheme}: "        # the Equations' label of the stepper named so
+    label = _LABELS[scheme, int(st.why_substep)]
     if st.why_kind == 1:
         why = diverged(label, "non-finite unbalanced force", st.why_t1, st.why_dt)
     elif st.why_kind == 3:
