@@ -231,6 +231,25 @@ def test_coupled_grinder_on_synthetic_housing_matches_python(scheme, residual, e
 
 
 @pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_coupled_grinder_on_its_fem_housing_modes_matches_python(scheme, engine):
+    """The grinder scene on its own housing modes (the demo's, h = 6 mm, 30 modes: every
+    seat its own mode shapes, the residual flexibility coupled between the seats, the
+    motor reaction on the elastic modes; tests/data/grinder_modes_h6mm.h5, no FEM here),
+    30 ms from rest through impacts on both flanks. (tests/test_engines_real_modes.py runs
+    Newmark 0.2 s on modes it computes.)"""
+    from housing.modes_file import read_modes
+
+    modes = read_modes(ROOT / "tests" / "data" / "grinder_modes_h6mm.h5")
+    scene = short(load_scene("grinder"), 0.03, **SCHEMES[scheme])
+    (py, ps), (nat, ns) = both(scene, modes, engine)
+    assert_same_run(py, ps, nat, ns)
+    state = py.signals["bevel_contact_state"]
+    assert np.any(state > 0) and np.any(state < 0)
+    assert any(".res" in n for n in nat.layout["dof_names"])
+
+
+@pytest.mark.parametrize("engine", ENGINES)
 def test_jeffcott_gyroscopic_unbalance_matches_python(engine):
     """jeffcott: gyroscopic terms at the current speed and a rotating unbalance, 0.1 s."""
     (py, ps), (nat, ns) = both(short(load_scene("jeffcott"), 0.1), engine=engine)
