@@ -89,7 +89,7 @@ class Newmark final : public Scheme {
 // (1 - af) gamma / (beta dt) (C + C_t) + (1 - am) / (beta dt^2) M.
 class GeneralizedAlpha final : public Scheme {
  public:
-  // alpha_parameters(rho_inf), rho_inf in [0, 1] (the plan checks it).
+  // alpha_parameters(rho_inf), rho_inf in [0, 1] (the plan and Stepper::build check it).
   explicit GeneralizedAlpha(double rho_inf = 0.9);
   // The old state's share of the balance for a step from s0 (GeneralizedAlphaStepper.
   // equations): am M a0, af C v0, af K q0, af f_c0, af f_n0.
