@@ -20,6 +20,8 @@ set(GEARS_KERNEL_SOURCES
   rotor/kernel/abi.cpp
   rotor/kernel/elements.cpp
   rotor/kernel/elements.h
+  rotor/kernel/events.cpp
+  rotor/kernel/events.h
   rotor/kernel/gears_kernel.h
   rotor/kernel/gk_records.h
   rotor/kernel/linalg.cpp

@@ -159,13 +159,14 @@ def test_a_damped_onset_on_a_boundary_stays_within_the_fixed_step_scatter(errors
 
 @pytest.mark.parametrize("engine", ["native", "native-exact"])
 @pytest.mark.parametrize("case", sorted(CASES))
-@pytest.mark.parametrize("scheme", ["newmark", "generalized-alpha", "bathe"])
+@pytest.mark.parametrize("scheme", sorted(SCHEMES))
 def test_both_engines_agree_on_the_boundary_cases(scheme, case, engine):
     """The native kernel with each scheme it runs, on every case and offset: the probe
     within 1e-9 of its peak from the Python engine's, and bit for bit in the exact mode.
-    The damped mesh is held on its surface at offsets -1e-9 (every scheme; Bathe in its
-    backward-Euler sub-step) and, for Bathe's trapezoidal sub-step, 0.5 - 1e-9 (its half
-    step's end)."""
+    The damped mesh is held on its surface at offsets -1e-9 (every fixed-step scheme;
+    Bathe in its backward-Euler sub-step) and, for Bathe's trapezoidal sub-step, 0.5 - 1e-9
+    (its half step's end); newmark-events locates every switch, at the step's end too
+    (a remainder below xtol dt finishes the step in the new regime)."""
     ok, why = native.available()
     if not ok:
         pytest.fail(f"the native kernel is not built: {why}")
@@ -249,12 +250,13 @@ def test_the_round_number_scene_runs_through_its_first_contact(scheme, dt):
 
 
 @pytest.mark.parametrize("engine", ["native", "native-exact"])
-@pytest.mark.parametrize("scheme", ["newmark", "generalized-alpha", "bathe"])
+@pytest.mark.parametrize("scheme", sorted(SCHEMES))
 def test_the_round_number_scene_runs_natively_as_in_python(scheme, engine):
-    """The same scene (dt = 10 us, each scheme the kernel runs; each holds a step on the
-    contact's surface) with the compiled kernel: every recorded signal within 1e-9 of its
-    peak from the Python run, native-exact bit for bit (tests/test_native.py's
-    comparison)."""
+    """The same scene (dt = 10 us, each scheme the kernel runs; each fixed-step scheme
+    holds a step on the contact's surface, newmark-events locates the onset at the step's
+    end) with the compiled kernel: every recorded signal within 1e-9 of its peak from the
+    Python run, native-exact bit for bit, the located switches as many
+    (tests/test_native.py's comparison)."""
     from coupling.run.simulate import simulate
     from tests.test_native import assert_same_run
 

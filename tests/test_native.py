@@ -1,7 +1,8 @@
 """The native kernel (rotor/kernel, rotor/native.py) against the Python engine.
 
 Reference: the Python engine (rotor.integrators.integrate with the scene's stepper,
-NewmarkStepper, GeneralizedAlphaStepper or BatheStepper, and coupling.run.results.Recorder),
+NewmarkStepper, EventNewmarkStepper, GeneralizedAlphaStepper or BatheStepper, and
+coupling.run.results.Recorder),
 run on the same scenes; the scenes of the gear pair, grinder-rigid and the coupled grinder
 run with every scheme the kernel runs (SCHEMES). Tolerance: every recorded signal
 within 1e-9 of its peak, identical time grids, step, halving and factorization counts,
@@ -33,6 +34,19 @@ digits). Which steps those are depends on the CPU's BLAS kernels: on one machine
 mode's windows below ended before the first of them, on another (AMD EPYC) the fast mode
 took one iteration more at jeffcott's t = 39.4 ms. native-exact cannot have them.
 
+newmark-events adds a second such place. It locates each switch by Illinois on the
+switching functions to a bracket of xtol dt = 1e-12 dt, below what those functions resolve
+once the shafts have turned: a flank's d = w . q + E - B0 cancels rotation terms of many
+radians times the pitch radius, and its round-off over the approach speed spreads the
+root's instant over about 1e-10 dt (gear-pair: the two engines' located instants 2.3e-15 s
+apart at t = 55.8 ms, dt = 10 us). The bracket's last evaluations are decided by that
+round-off, so the fast mode takes a few held sub-steps more or fewer at some located
+switches (gear-pair, 60 ms: 139 against 138 over 22 switches, differing at 10 of those
+steps by 2 to 8 iterations; grinder-rigid and the coupled grinders: one sub-step over 7 to
+11 switches): the same switches are located, the motion agrees within 4e-11 of the peaks,
+and the one-off factorizations differ by at most as many as the sub-steps. native-exact
+follows the reference bit for bit, its location sub-steps included.
+
 The kernel is the one in build/ (./gears builds it); when it is missing the test builds
 it in a temporary folder with CMake, and skips only when there is no compiler.
 """
@@ -54,6 +68,7 @@ from coupling.errors import GearsRunError
 from coupling.run.simulate import simulate
 from coupling.scene.load import load_scene
 from rotor import native
+from rotor.native.library import EVENT_STATS
 
 ROOT = Path(__file__).resolve().parents[1]
 RTOL = 1e-9
@@ -91,7 +106,7 @@ def short(scene, t_end, **solver):
 ENGINES = ["native", "native-exact"]
 # The schemes the kernel runs (rotor.native.library.SCHEME_CODES), as scene settings.
 SCHEMES = {"newmark": {}, "generalized-alpha": {"scheme": "generalized-alpha"},
-           "bathe": {"scheme": "bathe"}}
+           "bathe": {"scheme": "bathe"}, "newmark-events": {"scheme": "newmark-events"}}
 
 _PYTHON_RUNS: dict = {}
 
@@ -134,16 +149,35 @@ def assert_same_run(py, py_stats, nat, nat_stats):
     # iteration more or less where round-off decides the convergence test (module
     # docstring); which steps those are depends on the CPU's BLAS kernels (jeffcott's
     # t = 39.4 ms on an AMD EPYC). Only there: one iteration, at most 1 % of the steps.
+    # newmark-events (module docstring): also at the steps holding a located switch, by
+    # the held sub-steps its location took more or less.
+    located = py_stats.extra.get("events", 0)
     it_nat, it_py = nat.signals["iterations"], py.signals["iterations"]
     flips = np.abs(it_nat - it_py)
     if exact:
         assert np.array_equal(it_nat, it_py)
     else:
-        assert flips.max(initial=0) <= 1 and np.count_nonzero(flips) <= 0.01 * len(flips), \
+        assert np.count_nonzero(flips > 1) <= located and \
+            np.count_nonzero(flips) <= 0.01 * len(flips) + located, \
             f"iteration counts differ at {np.count_nonzero(flips)} of {len(flips)} samples"
-    for key in ("steps", "halvings", "factorizations", "status", "message"):
+    for key in ("steps", "halvings", "status", "message"):
         assert getattr(nat_stats, key) == getattr(py_stats, key), key
     slack = {"iterations": 0.01 * py_stats.steps, "max_iterations": 1}
+    if "events" in py_stats.extra:
+        # newmark-events: the same switches located, and (exact mode) the same location
+        # sub-steps; in the fast mode their count differs by what round-off decides in
+        # the brackets' last evaluations, and the factorizations by as many at most (each
+        # a one-off length, factored once if its prediction needs a correction)
+        for key in EVENT_STATS:
+            if exact or key != "event_location_substeps":
+                assert nat_stats.extra[key] == py_stats.extra[key], key
+        extra_substeps = (nat_stats.extra["event_location_substeps"]
+                          - py_stats.extra["event_location_substeps"])
+        assert abs(extra_substeps) <= located
+        assert abs(nat_stats.factorizations - py_stats.factorizations) <= abs(extra_substeps)
+        slack["max_iterations"] = max(1, py_stats.max_iterations // 2)
+    else:
+        assert nat_stats.factorizations == py_stats.factorizations
     for key in slack:
         assert abs(getattr(nat_stats, key) - getattr(py_stats, key)) <= (0 if exact else
                                                                         slack[key]), key
@@ -330,13 +364,8 @@ def test_an_unstable_run_stops_at_the_same_step_with_the_same_energy_message(sch
 
 
 def test_what_the_kernel_does_not_run_falls_back_to_python_and_says_why():
-    """The event-located scheme and the partitioned couplings are Python-only: the run
-    falls back, one message names the reason, and the result says which engine ran."""
-    scene = short(load_scene("gear-pair"), 0.002, scheme="newmark-events")
-    messages = []
-    result, _ = simulate(scene, engine="native", say=messages.append)
-    assert result.meta["engine"] == "python"
-    assert len(messages) == 1 and "newmark-events" in messages[0], messages
+    """The partitioned couplings are Python-only: the run falls back, one message names
+    the reason, and the result says which engine ran."""
     hscene, modes = grinder_housing(3.0)
     hscene = dataclasses.replace(short(hscene, 0.001), housing=dataclasses.replace(
         hscene.housing, coupling="aitken"))

@@ -122,6 +122,29 @@ class BilinearAxial final : public Element {
       for (int32_t k = 0; k < wa_.n; ++k) f_c[wa_.idx[k]] -= f * wa_.val[k];
     }
   }
+  // _BilinearAxial.evaluate_in: the branch held, an outer line continued past its knee
+  // (towards and across the band), the inner branch carrying nothing beyond k1.
+  void forces_held(double t, const double *q, const double *v, double *f_c, double *f_n,
+                   uint8_t *bits, const int8_t *mode, Workspace &ws) const override {
+    if (mode[state_off] < 0) {
+      forces(t, q, v, f_c, f_n, bits, ws);
+      return;
+    }
+    bits[state_off] = (uint8_t)mode[state_off];
+    const int branch = mode[state_off] == 0 ? 0 : (mode[state_off] == 1 ? 1 : -1);
+    if (branch) {
+      double f = dk_ * (wa_.dot(q) - (double)branch * knee_);
+      for (int32_t k = 0; k < wa_.n; ++k) f_c[wa_.idx[k]] -= f * wa_.val[k];
+    }
+  }
+  // _BilinearAxial.switching: e - a and -e - a, the branch +1, -1 or 0 as the first, the
+  // second or neither is positive (the tests forces() makes).
+  int n_switching() const override { return 2; }
+  void switching(const double *q, const double *v, double *out, Workspace &ws) const override {
+    const double ea = wa_.dot(q);
+    out[0] = ea - knee_;
+    out[1] = -ea - knee_;
+  }
   double potential(const double *q) const override {
     double over = std::fabs(wa_.dot(q)) - knee_;
     return over > 0 ? 0.5 * dk_ * over * over : 0.0;
@@ -262,6 +285,8 @@ class GearImpact final : public Element {
                    uint8_t *bits, const int8_t *mode, Workspace &ws) const override;
   bool surface(int i, const double *q, const double *v, double &g, double *w,
                double *n_row, double &hi, Workspace &ws) const override;
+  int n_switching() const override { return 2; }
+  void switching(const double *q, const double *v, double *out, Workspace &ws) const override;
 
  private:
   // E = E_p - E_g [m] and its slopes on theta_p and theta_g (GearImpact._errors)
@@ -428,6 +453,23 @@ bool GearImpact::surface(int i, const double *q, const double *v, double &g, dou
   g = dpen;
   hi = std::max(unclamped(spring, ws.grad_dot_v), 0.0);
   return true;
+}
+
+// gear.py GearImpact.switching: per flank min(k' d, W) [N], k' = max(k, 1 N/m), W the
+// unclamped load: positive exactly when the flank carries load (d > 0 and W > 0), d while it
+// approaches and W while a damped contact separates, so that onset and no-pull lift-off are
+// zeros of one continuous function. d' by load()'s arithmetic, which is evaluate's.
+void GearImpact::switching(const double *q, const double *v, double *out,
+                           Workspace &ws) const {
+  double E, sp, sg;
+  errors(q, E, sp, sg);
+  const double scale = std::max(k_, 1.0);
+  for (int i = 0; i < 2; ++i) {
+    const double dpen = penetration(i, q, E);
+    double spring, total;
+    load(i, dpen, v, sp, sg, ws, spring, total);
+    out[i] = std::min(scale * dpen, unclamped(spring, ws.grad_dot_v));
+  }
 }
 
 double GearImpact::potential(const double *q) const {

@@ -93,13 +93,20 @@ class Element {
   }
   // Its tangent slots active in the discrete state `bits` (Nonlinear.tangent), in order.
   virtual void active_slots(const uint8_t *bits, std::vector<int32_t> &out) const {}
-  // forces() with its state held where mode[state_off + i] >= 0 (0 off, 1 on: the regime's
-  // law continued past its switch, Nonlinear.evaluate_in); mode < 0: its own law.
+  // forces() with its state held where mode[state_off + i] >= 0, at that value of its bit
+  // (a flank 0 off or 1 on, a bearing branch 0, 1 or 2: the regime's law continued past its
+  // switch, Nonlinear.evaluate_in); mode < 0: its own law. An element without discrete
+  // states has only its own law.
   virtual void forces_held(double t, const double *q, const double *v, double *f_c,
                            double *f_n, uint8_t *bits, const int8_t *mode,
                            Workspace &ws) const {
     forces(t, q, v, f_c, f_n, bits, ws);
   }
+  // Its switching functions at (q, v) (Nonlinear.switching): n_switching() values whose
+  // signs (> 0) give its discrete state, continuous across their zeros, so that
+  // newmark-events can locate a switch by their sign changes. None without discrete states.
+  virtual int n_switching() const { return 0; }
+  virtual void switching(const double *q, const double *v, double *out, Workspace &ws) const {}
   // Whether its state bit i (of its own) is a switch where its force jumps (Nonlinear.
   // surface): then the surface function g [m], its gradient w and the generalized force n
   // of a unit load, dense over the n DOFs, and the largest load hi [N] there.

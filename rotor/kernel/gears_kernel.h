@@ -4,7 +4,8 @@
  * gk_spec (rotor/native/plan.py fills it; gk_records.h describes the records), allocates
  * the output buffers, and calls gk_run repeatedly (each call advances until a wall-time
  * budget is spent, so that Python can report progress); the kernel runs the whole time
- * loop (Newmark, generalized-alpha or Bathe) in between, with no call back into Python.
+ * loop (Newmark, Newmark with located switches, generalized-alpha or Bathe) in between,
+ * with no call back into Python.
  *
  * Units: SI throughout, as in the Python engine (time [s], the model's DOFs).
  */
@@ -19,20 +20,23 @@
 extern "C" {
 #endif
 
-#define GK_ABI_VERSION 11
+#define GK_ABI_VERSION 12
 
 /* gk_spec.scheme: the time-integration scheme (rotor.integrators.SCHEMES' names) */
 enum gk_scheme {
   GK_SCHEME_NEWMARK = 0,             /* "newmark": beta, gamma */
   GK_SCHEME_GENERALIZED_ALPHA = 1,   /* "generalized-alpha": rho_inf */
-  GK_SCHEME_BATHE = 2                /* "bathe": trapezoidal half step, then 3-point BDF */
+  GK_SCHEME_BATHE = 2,               /* "bathe": trapezoidal half step, then 3-point BDF */
+  GK_SCHEME_NEWMARK_EVENTS = 3       /* "newmark-events": Newmark (beta, gamma) with every
+                                        switch located inside the step (event_*) */
 };
 
 /* gk_status.why_substep: the sub-step of a scheme that failed */
 enum gk_substep {
   GK_SUBSTEP_STEP = 0,               /* a one-stage scheme's step */
   GK_SUBSTEP_TRAPEZOIDAL = 1,        /* Bathe's first sub-step */
-  GK_SUBSTEP_BACKWARD_EULER = 2      /* Bathe's second sub-step */
+  GK_SUBSTEP_BACKWARD_EULER = 2,     /* Bathe's second sub-step */
+  GK_SUBSTEP_HELD = 3                /* newmark-events: a sub-step with the states held */
 };
 
 /* The library's exported functions (everything else in it is internal). */
@@ -89,6 +93,12 @@ typedef struct gk_spec {
   double beta, gamma, rho_inf, rtol;
   int32_t max_iterations, max_halvings;
   double energy_gain_limit;      /* stop when E / (|E0| + positive work) exceeds it */
+  /* newmark-events (EventNewmarkStepper's parameters): the switches located per step before
+   * the rest of it is one plain step, the points of a held trial at which the switching
+   * functions' signs are checked; the shortest piece of a step and the width of a switch
+   * instant's final bracket, both relative to the step */
+  int32_t event_max, event_samples;
+  double event_min_substep, event_xtol;
 
   /* time grid: n_steps steps of dt from t0, then one of last_h if last_h > 0 */
   double t0, dt, t_end, last_h;
@@ -152,6 +162,12 @@ typedef struct gk_status {
                                     its bound [N] */
   double fail_E, fail_gain;      /* kind 4: the energy [J] and its ratio to the budget */
   double wall_s;                 /* time spent in gk_run so far [s] */
+  /* newmark-events: its statistics over the run (EventNewmarkStepper.stats): switches
+   * located, held sub-steps spent locating them, the most located in one step, steps whose
+   * rest was one plain step at event_max, switches stepped to at the shortest piece,
+   * interior sign changes the held sub-step did not confirm, pieces redone as plain steps */
+  int64_t events, event_location_substeps, event_max_per_step, event_limit_reached,
+      event_min_substep_clamps, event_unconfirmed, event_plain_pieces;
 } gk_status;
 
 GK_API int32_t gk_abi_version(void);

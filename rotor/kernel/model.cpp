@@ -63,6 +63,7 @@ void Model::build_elements() {
     e.state_off = n_state_bits;
     n_state_bits += e.state_bits;
     for (int32_t b = 0; b < e.state_bits; ++b) bit_owner.push_back(k);
+    n_switching += e.n_switching();
   }
   ws.n = n;
   ws.exact = exact;
@@ -146,6 +147,13 @@ double Model::energy(const State &s) {
     }
   }
   return vmv + potential(s.q.data(), s.Kq.data());
+}
+
+void Model::switching(const double *q, const double *v, double *out) {
+  for (const auto &e : elements) {
+    e->switching(q, v, out, ws);
+    out += e->n_switching();
+  }
 }
 
 void Model::active_slots(const uint8_t *bits, std::vector<int32_t> &out) const {

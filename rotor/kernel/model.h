@@ -21,6 +21,7 @@ struct State {
   Vec q, v, a, fn;           // DOFs, their rates, f_n of the step that made the state
   Vec fc;                    // and its f_c (generalized-alpha's F0 of the next step)
   Vec Cv, Kq;                // C v and K q, kept from the step's last residual for the audit
+  std::vector<uint8_t> bits; // the elements' discrete states there (State.states)
   void resize(int n) {
     q.assign(n, 0.0); v.assign(n, 0.0); a.assign(n, 0.0); fn.assign(n, 0.0);
     fc.assign(n, 0.0); Cv.assign(n, 0.0); Kq.assign(n, 0.0);
@@ -49,6 +50,10 @@ class Model {
   double energy(const State &s);
   // The tangent slots active in the discrete state `bits`, in the Python tangent order.
   void active_slots(const uint8_t *bits, std::vector<int32_t> &out) const;
+  // All switching functions at (q, v), element after element (EventNewmarkStepper.
+  // switching): n_switching values.
+  void switching(const double *q, const double *v, double *out);
+  int32_t n_switching = 0;
 
   const gk_spec &spec() const { return *sp_; }
   int n = 0;                        // DOFs

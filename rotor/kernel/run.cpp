@@ -8,6 +8,8 @@
 #include <cstring>
 #include <utility>
 
+#include "events.h"
+
 namespace gk {
 
 void Run::build(const gk_spec &spec) {
@@ -28,12 +30,15 @@ void Run::build(const gk_spec &spec) {
   Vec Ma(n, 0.0);
   model_.linear_terms(cur_.a.data(), cur_.v.data(), cur_.q.data(), Ma.data(), cur_.Cv.data(),
                       cur_.Kq.data());
-  if (sp.scheme == GK_SCHEME_GENERALIZED_ALPHA) {
-    // F0 of the first step: no step made the initial state, so its forces are evaluated
-    // (GeneralizedAlphaStepper._old_forces); f_n is Python's, from the same law.
+  // The initial state's discrete states (initial_state's model.forces: newmark-events holds
+  // them in its first step), and F0 of generalized-alpha's first step (no step made the
+  // initial state, so its forces are evaluated: GeneralizedAlphaStepper._old_forces); f_n
+  // is Python's, from the same law.
+  {
     Vec fn(n, 0.0);
-    std::vector<uint8_t> bits(model_.n_state_bits, 0);
-    model_.forces(sp.t0, cur_.q.data(), cur_.v.data(), cur_.fc.data(), fn.data(), bits.data());
+    cur_.bits.assign(model_.n_state_bits, 0);
+    model_.forces(sp.t0, cur_.q.data(), cur_.v.data(), cur_.fc.data(), fn.data(),
+                  cur_.bits.data());
   }
   total_steps_ = sp.n_steps + (sp.last_h > 0.0 ? 1 : 0);
 }
@@ -126,6 +131,15 @@ void Run::publish() {
   st.energy_scale_J = std::max(audit_.W_in, audit_.E_max);
   st.factorizations = solver_.factorizations;
   st.dense_fallbacks = solver_.dense_fallbacks;
+  if (const EventStats *ev = stepper_.event_stats()) {
+    st.events = ev->events;
+    st.event_location_substeps = ev->location_substeps;
+    st.event_max_per_step = ev->max_per_step;
+    st.event_limit_reached = ev->limit_reached;
+    st.event_min_substep_clamps = ev->min_substep_clamps;
+    st.event_unconfirmed = ev->unconfirmed;
+    st.event_plain_pieces = ev->plain_pieces;
+  }
 }
 
 }  // namespace gk

@@ -1,6 +1,7 @@
 // GEARS native time-stepping kernel: an implicit scheme (Newmark's average acceleration,
-// generalized-alpha or Bathe's composite scheme) iterated to a small unbalanced force, the
-// whole time loop of a serialised RotorModel (rotor/native).
+// with or without its switches located inside the step, generalized-alpha or Bathe's
+// composite scheme) iterated to a small unbalanced force, the whole time loop of a
+// serialised RotorModel (rotor/native).
 //
 // It is a transcription of the Python reference, and follows it operation by operation
 // where the order of floating-point operations is cheap to keep:
@@ -12,6 +13,8 @@
 //                                the scale floor, SurfaceHold (step.cpp, solver.cpp)
 //   rotor/integrators/newmark.py, generalized_alpha.py, bathe.py: the schemes' hooks and
 //                                steps (step.cpp)
+//   rotor/integrators/events.py  EventNewmarkStepper: held sub-steps, detection and Illinois
+//                                location of the switches, the switch (events.cpp)
 //   rotor/elements.py, rotor/gear.py, coupling/modal_housing.py: the force laws
 //                                (elements.cpp), each built from its record (gk_records.h)
 //   rotor/model.py               RotorModel: forces, potential, energy (model.cpp)
@@ -26,6 +29,7 @@
 // The files: numeric.h (numpy's arithmetic), linalg.h/.cpp (rows, CSR, envelope and small
 // LU), solver.h/.cpp (the factorizations of K_eff: dense, Woodbury), elements.h/.cpp,
 // model.h/.cpp, step.h/.cpp (the Newton iteration, the schemes, halving, the energy audit),
+// events.h/.cpp (newmark-events' step),
 // recorder.h/.cpp, run.h/.cpp (this run: the time loop), abi.cpp (the C ABI of
 // gears_kernel.h).
 #ifndef GEARS_KERNEL_RUN_H

@@ -22,12 +22,32 @@ void LinearSolver::build(const Model &model, const gk_spec &sp) {
   }
 }
 
-const Factor &LinearSolver::factor(FactorTag tag, double dt, const Coefficients &co,
-                                   const std::vector<uint8_t> &bits) {
-  // the key within the tag's cache: dt and the discrete state
+// The key within a tag's cache: dt and the discrete state.
+std::string LinearSolver::key_of(double dt, const std::vector<uint8_t> &bits) {
   std::string key(sizeof(double) + bits.size(), '\0');
   std::memcpy(&key[0], &dt, sizeof(double));
   if (!bits.empty()) std::memcpy(&key[sizeof(double)], bits.data(), bits.size());
+  return key;
+}
+
+void LinearSolver::drop(FactorTag tag, double dt, const std::vector<uint8_t> &bits) {
+  Cache &cache = caches_[tag];
+  auto it = cache.factors.find(key_of(dt, bits));
+  if (it == cache.factors.end()) return;
+  if (last_factor_ == it->second.get()) last_factor_ = nullptr;
+  cache.factors.erase(it);
+  for (auto c = cache.contexts.begin(); c != cache.contexts.end(); ++c) {
+    if ((*c)->dt != dt) continue;
+    for (const auto &kv : cache.factors)
+      if (kv.second->ctx == c->get()) return;      // another state of this dt uses it
+    cache.contexts.erase(c);
+    return;
+  }
+}
+
+const Factor &LinearSolver::factor(FactorTag tag, double dt, const Coefficients &co,
+                                   const std::vector<uint8_t> &bits) {
+  const std::string key = key_of(dt, bits);
   if (last_factor_ && tag == last_tag_ && key == last_key_) return *last_factor_;
   Cache &cache = caches_[tag];
   auto it = cache.factors.find(key);

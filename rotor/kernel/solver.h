@@ -76,6 +76,10 @@ class LinearSolver {
                        const std::vector<uint8_t> &bits);
   // x = K_eff^-1 x
   void solve(const Factor &f, double *x) const;
+  // Forget the factorization of (tag, dt, bits), if cached (NewtonCore.solve with
+  // keep_factor False: a one-off step length's factors are not kept), and solver 1's base
+  // of that dt once no factor uses it.
+  void drop(FactorTag tag, double dt, const std::vector<uint8_t> &bits);
 
   int64_t factorizations = 0;
   int32_t dense_fallbacks = 0;      // factorizations of solver 1 that fell back to dense
@@ -88,6 +92,7 @@ class LinearSolver {
     std::unordered_map<std::string, std::unique_ptr<Factor>> factors;
     std::vector<std::unique_ptr<DtContext>> contexts;
   };
+  static std::string key_of(double dt, const std::vector<uint8_t> &bits);
   DtContext *context(Cache &cache, double dt, const Coefficients &co);
   bool woodbury_factor(Factor &f, Cache &cache, double dt, const Coefficients &co,
                        const std::vector<uint8_t> &bits);

@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "events.h"
+
 namespace gk {
 
 // ------------------------------------------------------------------------- Newmark
@@ -182,7 +184,19 @@ void Newton::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
   m_lu_built_ = false;
 }
 
-int Newton::solve(const Scheme &scheme, const State &s0, double dt, State &s1, int &iters) {
+int Newton::solve(const Scheme &scheme, const State &s0, double dt, State &s1, int &iters,
+                  const int8_t *held, bool keep_factor) {
+  held_ = held;
+  keep_factor_ = keep_factor;
+  used_.clear();
+  const int r = newton(scheme, s0, dt, s1, iters);
+  // NewtonCore.solve's finally: the keys used are popped, also those cached before
+  for (const auto &bits : used_) solver_->drop(scheme.tag(), dt, bits);
+  held_ = nullptr;
+  return r;
+}
+
+int Newton::newton(const Scheme &scheme, const State &s0, double dt, State &s1, int &iters) {
   const double t1 = s0.t + dt;
   scheme_ = &scheme;
   s0_ = &s0;
@@ -221,6 +235,7 @@ int Newton::solve(const Scheme &scheme, const State &s0, double dt, State &s1, i
     if (it == sp_->max_iterations) break;
     history_.push_back(bits_);
     if (!hold_ && cycles() && start_hold()) continue;   // the same iterate, held
+    if (!keep_factor_ && (used_.empty() || used_.back() != bits_)) used_.push_back(bits_);
     const Factor &f = solver_->factor(tag, dt, co, bits_);
     if (hold_) {
       hold_correct(f, co.cK);
@@ -375,16 +390,18 @@ void Newton::restart(const State &s0, State &s1) {
   switch_work = dot(g.data(), dq.data());
   m_->forces_held(s1.t, q1_.data(), v1_.data(), fc_on_.data(), fn_on_.data(), bits_on_.data(),
                   mode_on_.data());
-  consistent_acceleration(fc_on_.data(), fn_on_.data(), a_on_.data());
+  consistent_acceleration(fc_on_.data(), fn_on_.data(), Cv_.data(), Kq_.data(), a_on_.data());
   s1.a = a_on_;
   s1.fn = fn_on_;
   s1.fc = fc_on_;
+  s1.bits = bits_on_;
   switched = true;
 }
 
-// a = M^-1 (f_c + f_n - C v1 - K q1) on the rows with mass, 0 on the others (NewtonCore.
-// consistent_acceleration; C v1 and K q1 from the last residual).
-void Newton::consistent_acceleration(const double *fc, const double *fn, double *a) {
+// a = M^-1 (f_c + f_n - C v - K q) on the rows with mass, 0 on the others (NewtonCore.
+// consistent_acceleration: after a hold, C v1 and K q1 of the last residual).
+void Newton::consistent_acceleration(const double *fc, const double *fn, const double *Cv,
+                                     const double *Kq, double *a) {
   const Model &m = *m_;
   if (!m_lu_built_) {
     massive_.clear();
@@ -411,7 +428,7 @@ void Newton::consistent_acceleration(const double *fc, const double *fn, double 
   if (nm == 0) return;
   for (int ii = 0; ii < nm; ++ii) {
     const int i = massive_[ii];
-    rhs_[ii] = fc[i] + fn[i] - Cv_[i] - Kq_[i];
+    rhs_[ii] = fc[i] + fn[i] - Cv[i] - Kq[i];
   }
   int info = 0, one = 1;
   dgetrs_("N", &nm, &one, m_lu_.data(), &nm, m_piv_.data(), rhs_.data(), &nm, &info, 1);
@@ -430,7 +447,9 @@ void Newton::iterate(const Scheme &scheme, const State &s0, double dt) {
 bool Newton::residual(double t1, bool have_corr) {
   const gk_spec &sp = *sp_;
   const int n = n_;
-  if (!hold_) {
+  if (!hold_ && held_) {   // the held law of newmark-events' sub-steps (evaluate_in)
+    m_->forces_held(t1, q1_.data(), v1_.data(), fc_.data(), fn_.data(), bits_.data(), held_);
+  } else if (!hold_) {
     m_->forces(t1, q1_.data(), v1_.data(), fc_.data(), fn_.data(), bits_.data());
   } else {          // SurfaceHold.forces: the held regime, plus the loads on its surfaces
     m_->forces_held(t1, q1_.data(), v1_.data(), fc_.data(), fn_.data(), bits_.data(),
@@ -503,6 +522,7 @@ void Newton::accept(double t1, State &s1) {
   s1.fc = fc_;
   s1.Cv = Cv_;
   s1.Kq = Kq_;
+  s1.bits = bits_;
 }
 
 // The scheme's round-off sizes of the iterate, and in the exact mode the round-off level
@@ -548,6 +568,11 @@ bool Newton::above_roundoff(int gi, double level) {
 }
 
 // ------------------------------------------------------------------------- halving
+Stepper::Stepper() = default;
+Stepper::~Stepper() = default;
+
+const EventStats *Stepper::event_stats() const { return events_ ? &events_->stats : nullptr; }
+
 void Stepper::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
   m_ = &model;
   scheme_ = sp.scheme;
@@ -558,9 +583,15 @@ void Stepper::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
       alpha_ = GeneralizedAlpha(sp.rho_inf);
       break;
     case GK_SCHEME_BATHE: newmark_ = Newmark(0.25, 0.5); break;   // BatheStepper's
+    case GK_SCHEME_NEWMARK_EVENTS: newmark_ = Newmark(sp.beta, sp.gamma); break;
     default: throw Refusal("unknown scheme " + std::to_string(scheme_));
   }
   newton_.build(model, solver, sp);
+  events_.reset();
+  if (scheme_ == GK_SCHEME_NEWMARK_EVENTS) {
+    events_ = std::make_unique<EventNewmark>();
+    events_->build(model, newton_, newmark_, sp);
+  }
   pool_.resize(sp.max_halvings + 2);
   for (State &s : pool_) s.resize(model.n);
   half_.resize(model.n);
@@ -569,6 +600,11 @@ void Stepper::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
 int Stepper::step(const State &s, double dt, State &out, int &iters) {
   sub_ = GK_SUBSTEP_STEP;
   if (scheme_ == GK_SCHEME_NEWMARK) return newton_.solve(newmark_, s, dt, out, iters);
+  if (scheme_ == GK_SCHEME_NEWMARK_EVENTS) {
+    const int r = events_->step(s, dt, out, iters);
+    sub_ = events_->sub;
+    return r;
+  }
   if (scheme_ == GK_SCHEME_GENERALIZED_ALPHA) {
     alpha_.pose(*m_, s);
     return newton_.solve(alpha_, s, dt, out, iters);
@@ -597,8 +633,12 @@ bool Stepper::advance(const State &s, double dt, int halvings_left, int depth, S
   int its = 0;
   if (step(s, dt, out, its) == Newton::CONVERGED) {
     iterations += its;
-    // this piece's work, booked by the step or by the trapezoidal rule (base.py _booked_work)
-    if (newton_.switched) {
+    // this piece's work, booked by the step or by the trapezoidal rule (base.py _booked_work;
+    // newmark-events books every piece: its step_work is never None)
+    if (events_) {
+      booked = true;
+      work += events_->step_work;
+    } else if (newton_.switched) {
       booked = true;
       work += newton_.switch_work;
     } else {

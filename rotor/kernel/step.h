@@ -7,11 +7,13 @@
 // modified Newton, the relative test per DOF group with the round-off and scale floors,
 // the SurfaceHold on a switching surface), newmark.py (NewmarkStepper), generalized_alpha.py
 // (GeneralizedAlphaStepper), bathe.py (BatheStepper) and rotor/integrators/base.py
-// (integrate's _advance and EnergyAudit).
+// (integrate's _advance and EnergyAudit); newmark-events' step is events.h's, on this
+// Newton routine.
 #ifndef GEARS_KERNEL_STEP_H
 #define GEARS_KERNEL_STEP_H
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "gears_kernel.h"
@@ -143,7 +145,18 @@ class Newton {
   // (newton.py SurfaceHold: the Filippov solution) and restarts past it: `switched`, and
   // `switch_work` is its own work from s0 with the held loads [J] (NewmarkStepper.
   // end_state). The step ends at t1 = s0.t + dt.
-  int solve(const Scheme &scheme, const State &s0, double dt, State &s1, int &iters);
+  //
+  // `held` (Equations.forces of a held law): the elements' discrete states held at these
+  // values of their bits (Element::forces_held; newmark-events' held sub-steps), or null
+  // for their own law. `keep_factor` false: the factors this solve used are dropped after
+  // it (NewtonCore.solve: a one-off step length), whether it converged or not.
+  int solve(const Scheme &scheme, const State &s0, double dt, State &s1, int &iters,
+            const int8_t *held = nullptr, bool keep_factor = true);
+  // a = M^-1 (f_c + f_n - C v - K q) on the rows with mass, 0 on the massless ones, from the
+  // given terms (NewtonCore.consistent_acceleration, EventNewmarkStepper.consistent: the
+  // same LU of M's rows with mass, scipy's lu_factor / lu_solve).
+  void consistent_acceleration(const double *fc, const double *fn, const double *Cv,
+                               const double *Kq, double *a);
   int why_kind = 0;                 // the last failure: its Outcome,
   double why_t1 = 0.0, why_dt = 0.0;   // the time it aimed at [s] and its step [s]
   double why_load = 0.0, why_hi = 0.0;  // NO_REGIME: the load needed, its bound [N]
@@ -151,6 +164,7 @@ class Newton {
   double switch_work = 0.0;
 
  private:
+  int newton(const Scheme &scheme, const State &s0, double dt, State &s1, int &iters);
   void iterate(const Scheme &scheme, const State &s0, double dt);
   bool residual(double t1, bool have_corr);
   bool converged(bool have_corr);
@@ -166,7 +180,6 @@ class Newton {
   void hold_correct(const Factor &f, double cK);
   bool loads_ok();
   void restart(const State &s0, State &s1);
-  void consistent_acceleration(const double *fc, const double *fn, double *a);
   double dot(const double *x, const double *y) const;
 
   std::vector<std::vector<uint8_t>> history_;   // the iterates' discrete states
@@ -186,6 +199,9 @@ class Newton {
   const gk_spec *sp_ = nullptr;
   int n_ = 0;
   std::vector<uint8_t> bits_;       // the discrete state of the iterate
+  const int8_t *held_ = nullptr;    // solve's `held`: the states held, or null
+  bool keep_factor_ = true;
+  std::vector<std::vector<uint8_t>> used_;   // the states factored (keep_factor_ false)
   std::vector<double> floors_;      // each group's force level seen so far, times 1e-6
   Vec delta_, corr_, q1_, v1_, a1_, fc_, fn_, r_, Ma_, Cv_, Kq_;
   Vec tw_[5];                       // the weighted terms of a balance (Scheme::balance)
@@ -211,29 +227,39 @@ struct StepFailure {
   int sub = 0;                       // GK_SUBSTEP_*: which of the scheme's sub-steps
 };
 
+struct EventStats;
+class EventNewmark;
+
 // One nominal step, or two half steps (recursively) when it fails (integrate's _advance),
 // each step the scheme's (gk_spec.scheme).
 class Stepper {
  public:
+  Stepper();
+  ~Stepper();
   void build(Model &model, LinearSolver &solver, const gk_spec &sp);
   // From s over dt into out; false (and `failure`) when even the halvings fail.
   bool advance(const State &s, double dt, int halvings_left, int depth, State &out,
                int64_t &iterations, int64_t &halvings);
   StepFailure failure;
   // base.py _booked_work: the step's work [J] over its pieces when a piece ended on a
-  // switching surface (`booked`), its other pieces by the trapezoidal rule.
+  // switching surface or the scheme books every piece (newmark-events: `booked`), its
+  // other pieces by the trapezoidal rule.
   bool booked = false;
   double work = 0.0;
+  // newmark-events' statistics over the run (EventNewmarkStepper.stats), or null
+  const EventStats *event_stats() const;
 
  private:
   // One step of the scheme from s over dt into out (NewmarkStepper.step,
-  // GeneralizedAlphaStepper.step, BatheStepper.step): Newton's outcome, the iterations
-  // (over both of Bathe's sub-steps) and, failed, the sub-step that failed (sub_).
+  // GeneralizedAlphaStepper.step, BatheStepper.step, EventNewmarkStepper.step): Newton's
+  // outcome, the iterations (over all sub-steps) and, failed, the sub-step that failed
+  // (sub_).
   int step(const State &s, double dt, State &out, int &iters);
   int32_t scheme_ = GK_SCHEME_NEWMARK;
   Newmark newmark_;                  // also Bathe's trapezoidal sub-step
   GeneralizedAlpha alpha_;
   BackwardEuler3 bdf_;
+  std::unique_ptr<EventNewmark> events_;   // newmark-events (events.h), on newmark_
   State half_;                       // Bathe's state at the half step
   int sub_ = 0;                      // GK_SUBSTEP_* of the last step's failure
   Newton newton_;

@@ -11,12 +11,14 @@ Python engine stays the reference and the two agree to round-off.
 What the kernel runs (anything else raises :class:`NativeUnsupported`, whose message names
 the element or scheme, so that the caller falls back to Python and says why):
 
-- the schemes ``newmark`` (average acceleration), ``generalized-alpha`` (with the scene's
-  rho_inf) and ``bathe`` (the trapezoidal half step, then three-point backward Euler), with
-  the rtol / max_iterations / max_halvings of the scene, the energy audit, the halving and
-  the hold on a switching surface as in Python, and the condensed housing (its modal
-  coordinates are just more linear DOFs of M, C, K); not ``newmark-events``, nor the
-  partitioned couplings ``fixed-point`` and ``aitken``;
+- the schemes ``newmark`` (average acceleration), ``newmark-events`` (the same, with every
+  switch of a flank or a bearing branch located inside the step by held sub-steps, its
+  statistics in the run's extra as EventNewmarkStepper's), ``generalized-alpha`` (with the
+  scene's rho_inf) and ``bathe`` (the trapezoidal half step, then three-point backward
+  Euler), with the rtol / max_iterations / max_halvings of the scene, the energy audit, the
+  halving and the hold on a switching surface as in Python, and the condensed housing (its
+  modal coordinates are just more linear DOFs of M, C, K); not the partitioned couplings
+  ``fixed-point`` and ``aitken``;
 - nonlinear elements: gear impact (pitch errors none / paper / sinusoid / table, the
   no-pull clamp), bilinear axial bearings, quadratic losses, the motor (linear or table
   law, pulsation, switch-on time), the motor's reaction on the housing, disk unbalance,
@@ -40,11 +42,13 @@ factorization is checked against K_eff and falls back to dense when not accurate
 ``exact=True`` (the engine 'native-exact') evaluates with numpy's own arithmetic: BLAS
 ddot and dgemv on the dense rows and matrices wherever numpy calls them, and the dense LU.
 The run is then the Python engine's bit for bit on the same machine and BLAS (states,
-iteration counts, energy audit), at O(n^2) per iteration. The fast mode agrees to
-round-off; where the reference's convergence test is decided by round-off (a residual
-entry at its round-off floor decides the correction test), it may take one iteration more
-or less at that step, as the Python engine itself does with its matrices in another
-memory order (tests/test_native.py).
+iteration counts, energy audit, newmark-events' located switches and location sub-steps),
+at O(n^2) per iteration. The fast mode agrees to round-off; where the reference's
+convergence test is decided by round-off (a residual entry at its round-off floor decides
+the correction test), it may take one iteration more or less at that step, as the Python
+engine itself does with its matrices in another memory order, and newmark-events a few
+location sub-steps more or fewer where round-off decides a switch bracket's last signs
+(tests/test_native.py).
 
 The package: ``library`` (where the library is, its C structs, the checks at load: ABI
 version, struct sizes, source hash, the records' layout), ``records`` (the mirror of

@@ -10,12 +10,18 @@ LIBRARY = "libgears_kernel.so"
 ROOT = Path(__file__).resolve().parents[2]
 # every file of rotor/kernel, in CMakeLists.txt's order (GEARS_KERNEL_SOURCES)
 SOURCES = tuple(f"rotor/kernel/{f}" for f in (
-    "abi.cpp", "elements.cpp", "elements.h", "gears_kernel.h", "gk_records.h", "linalg.cpp",
-    "linalg.h", "model.cpp", "model.h", "numeric.h", "recorder.cpp", "recorder.h", "run.cpp",
-    "run.h", "solver.cpp", "solver.h", "step.cpp", "step.h"))
-ABI_VERSION = 11           # GK_ABI_VERSION of gears_kernel.h
+    "abi.cpp", "elements.cpp", "elements.h", "events.cpp", "events.h", "gears_kernel.h",
+    "gk_records.h", "linalg.cpp", "linalg.h", "model.cpp", "model.h", "numeric.h",
+    "recorder.cpp", "recorder.h", "run.cpp", "run.h", "solver.cpp", "solver.h", "step.cpp",
+    "step.h"))
+ABI_VERSION = 12           # GK_ABI_VERSION of gears_kernel.h
 # enum gk_scheme of gears_kernel.h: the schemes the kernel runs, by their SCHEMES names
-SCHEME_CODES = {"newmark": 0, "generalized-alpha": 1, "bathe": 2}
+SCHEME_CODES = {"newmark": 0, "generalized-alpha": 1, "bathe": 2, "newmark-events": 3}
+# gk_status's newmark-events statistics: its fields are named as EventNewmarkStepper.stats'
+# keys (the run statistics' extra, summary.json), in that order
+EVENT_STATS = ("events", "event_location_substeps", "event_max_per_step",
+               "event_limit_reached", "event_min_substep_clamps", "event_unconfirmed",
+               "event_plain_pieces")
 REBUILD = "rebuild it (./gears or cmake --build build)"
 
 
@@ -51,6 +57,8 @@ class GkSpec(ctypes.Structure):
                 ("rho_inf", ctypes.c_double), ("rtol", ctypes.c_double),
                 ("max_iterations", ctypes.c_int32), ("max_halvings", ctypes.c_int32),
                 ("energy_gain_limit", ctypes.c_double),
+                ("event_max", ctypes.c_int32), ("event_samples", ctypes.c_int32),
+                ("event_min_substep", ctypes.c_double), ("event_xtol", ctypes.c_double),
                 ("t0", ctypes.c_double), ("dt", ctypes.c_double), ("t_end", ctypes.c_double),
                 ("last_h", ctypes.c_double), ("n_steps", ctypes.c_int64),
                 ("q0", ctypes.c_void_p), ("v0", ctypes.c_void_p), ("a0", ctypes.c_void_p),
@@ -92,7 +100,11 @@ class GkStatus(ctypes.Structure):
                 ("why_t1", ctypes.c_double), ("why_dt", ctypes.c_double),
                 ("why_load", ctypes.c_double), ("why_hi", ctypes.c_double),
                 ("fail_E", ctypes.c_double), ("fail_gain", ctypes.c_double),
-                ("wall_s", ctypes.c_double)]
+                ("wall_s", ctypes.c_double),
+                ("events", ctypes.c_int64), ("event_location_substeps", ctypes.c_int64),
+                ("event_max_per_step", ctypes.c_int64), ("event_limit_reached", ctypes.c_int64),
+                ("event_min_substep_clamps", ctypes.c_int64),
+                ("event_unconfirmed", ctypes.c_int64), ("event_plain_pieces", ctypes.c_int64)]
 
 
 class GkFieldInfo(ctypes.Structure):

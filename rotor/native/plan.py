@@ -8,12 +8,14 @@ probes, the time and the iteration count, the matrices and the linear solver's s
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import inspect
+from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
 
 from ..elements import Bearing
+from ..integrators.events import EventNewmarkStepper
 from ..integrators.generalized_alpha import alpha_parameters
 from ..integrators.newton import dof_groups
 from .library import SCHEME_CODES, NativeUnsupported, load
@@ -38,12 +40,22 @@ class Plan:
     rho_inf: float       # generalized-alpha's spectral radius at infinite frequency
     rtol: float
     max_iterations: int
+    # newmark-events' parameters (EventNewmarkStepper's: max_events, samples, min_substep,
+    # xtol)
+    events: dict = field(default_factory=lambda: dict(EVENT_DEFAULTS))
 
     def run(self, t_end: float, dt: float, max_halvings: int = 8, sample_interval: float = 0.0,
             state_interval: float = 0.0, q0=None, v0=None, t0: float = 0.0,
             progress: Optional[Callable] = None, progress_every_s: float = 2.0):
         return _run(self, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0,
                     t0, progress, progress_every_s)
+
+
+#: EventNewmarkStepper's location parameters as a run builds it (coupling.run.steppers
+#: passes none of them: the run takes the stepper's defaults).
+EVENT_DEFAULTS = {name: p.default for name, p in
+                  inspect.signature(EventNewmarkStepper.__init__).parameters.items()
+                  if name in ("max_events", "samples", "min_substep", "xtol")}
 
 
 def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, probes=(),
@@ -54,9 +66,10 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
     the kernel does not implement. ``probes`` are the Recorder's (name, row, quantity);
     ``dt`` [s] (the nominal step) only helps choose the solver.
 
-    ``scheme``: 'newmark' (with ``beta`` and ``gamma``), 'generalized-alpha' (with
-    ``rho_inf`` in [0, 1], as GeneralizedAlphaStepper) or 'bathe' (BatheStepper), with the
-    Python steppers' ``rtol`` and ``max_iterations``.
+    ``scheme``: 'newmark' (with ``beta`` and ``gamma``), 'newmark-events' (the same, with
+    every switch located inside the step by EventNewmarkStepper's defaults),
+    'generalized-alpha' (with ``rho_inf`` in [0, 1], as GeneralizedAlphaStepper) or 'bathe'
+    (BatheStepper), with the Python steppers' ``rtol`` and ``max_iterations``.
 
     ``exact``: evaluate with numpy's own arithmetic (BLAS ddot and dgemv on dense rows and
     matrices, the dense LU per state), so that the run is bit for bit the Python engine's
@@ -252,6 +265,8 @@ def _coefficients(scheme: str, dt: float, beta: float, gamma: float, rho_inf: fl
     if scheme == "bathe":
         h = 0.5 * dt
         return [(1.0, 0.5 / (0.25 * h), 1.0 / (0.25 * h * h)), (1.0, 3.0 / dt, 9.0 / (dt * dt))]
+    # Newmark's (newmark-events' sub-steps of other lengths factor the same pattern with a
+    # larger M term)
     return [(1.0, gamma / (beta * dt), 1.0 / (beta * dt * dt))]
 
 

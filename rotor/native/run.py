@@ -14,7 +14,8 @@ from ..integrators.base import (ENERGY_GAIN_LIMIT, IntegrationError, RunStats, i
 from .. import stop
 from ..integrators.newton import diverged, no_convergence, no_regime
 from ..sampling import max_samples
-from .library import ABI_VERSION, SCHEME_CODES, GkSpec, GkStatus, NativeUnsupported, load
+from .library import (ABI_VERSION, EVENT_STATS, SCHEME_CODES, GkSpec, GkStatus,
+                      NativeUnsupported, load)
 
 
 @dataclass
@@ -76,6 +77,10 @@ def _run(plan, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0,
                   scheme=SCHEME_CODES[plan.scheme], beta=plan.beta, gamma=plan.gamma,
                   rho_inf=plan.rho_inf, rtol=plan.rtol, max_iterations=plan.max_iterations,
                   max_halvings=int(max_halvings), energy_gain_limit=float(ENERGY_GAIN_LIMIT),
+                  event_max=int(plan.events["max_events"]),
+                  event_samples=int(plan.events["samples"]),
+                  event_min_substep=float(plan.events["min_substep"]),
+                  event_xtol=float(plan.events["xtol"]),
                   t0=float(t0), dt=float(dt), t_end=float(t_end), last_h=float(last_h),
                   n_steps=n_steps, sample_interval=float(sample_interval),
                   state_interval=float(state_interval), sig_cap=out.sig_cap,
@@ -162,6 +167,9 @@ def _recording(plan, status: GkStatus, stats: RunStats, out: _Output):
     columns = {name: out.signals[j, :ns] for j, name in enumerate(plan.names)}
     states = {} if nq == 0 else {"time_s": out.state_t[:nq], "q": out.state_q[:nq]}
     recording = Recording(columns, states)
+    if plan.scheme == "newmark-events":
+        # EventNewmarkStepper.extra_stats, as integrate() merges them into the run's
+        stats.extra.update({name: int(getattr(status, name)) for name in EVENT_STATS})
     stats.extra["native_linear_solver"] = plan.solver
     if status.dense_fallbacks:
         stats.extra["native_dense_fallbacks"] = int(status.dense_fallbacks)
@@ -181,10 +189,13 @@ def _fill_stats(stats: RunStats, st: GkStatus) -> None:
 
 
 # The Newton core's labels of the schemes' (sub-)steps (the Equations' label: newmark.py,
-# generalized_alpha.py, bathe.py), by gk_status.why_substep (enum gk_substep).
+# generalized_alpha.py, bathe.py, events.py: its held sub-steps and its plain rest of a
+# step), by gk_status.why_substep (enum gk_substep).
 _LABELS = {("newmark", 0): "newmark: ", ("generalized-alpha", 0): "generalized-alpha: ",
            ("bathe", 1): "bathe, trapezoidal sub-step: ",
-           ("bathe", 2): "bathe, backward-Euler sub-step: "}
+           ("bathe", 2): "bathe, backward-Euler sub-step: ",
+           ("newmark-events", 0): "newmark-events: ",
+           ("newmark-events", 3): "newmark-events, held states: "}
 
 
 def _failure(st: GkStatus, scheme: str, max_iterations: int) -> IntegrationError:
