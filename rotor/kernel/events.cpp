@@ -18,10 +18,7 @@ void EventNewmark::build(Model &model, Newton &newton, const Newmark &newmark,
   max_events_ = sp.event_max;
   samples_ = std::max(1, (int)sp.event_samples);      // max(1, int(samples))
   min_substep_ = sp.event_min_substep;
-  xtol_ = sp.event_xtol;
-  if (!(min_substep_ >= 0.0 && std::isfinite(min_substep_) && xtol_ > 0.0 &&
-        std::isfinite(xtol_)))
-    throw Refusal("newmark-events: min_substep and xtol must be finite, xtol positive");
+  xtol_ = sp.event_xtol;       // (unchecked, as EventNewmarkStepper takes them)
   n_sw_ = model.n_switching;
   const int n = model.n;
   held_.assign(model.n_state_bits, -1);
