@@ -443,3 +443,9 @@ def test_gears_bench_quick_writes_the_figures(tmp_path):
     assert report["linear_rotor"]["dof"] == 54
     table = (tmp_path / "bench.md").read_text()
     assert "| linear rotor, 54 DOF" in table and "Cost per step" in table
+    # Every scheme on the same start-up, natively, with its located events per step.
+    runs = report["schemes"]["runs"]
+    assert set(runs) == {"newmark", "newmark-events", "generalized-alpha", "bathe"}
+    assert all(r["engine"] == "native" and r["steps"] > 0 for r in runs.values())
+    assert runs["newmark"]["events_per_step"] == 0 < runs["newmark-events"]["events_per_step"]
+    assert "| newmark-events |" in table

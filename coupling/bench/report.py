@@ -74,6 +74,16 @@ def markdown(r: dict) -> str:
     for row in acc["solve_ivp"]:
         lines.append(f"| solve_ivp DOP853 | {row['rtol']:g} | {row['err_S_over_B0']:.2e} | "
                      f"{row['err_peak_force_rel']:.2e} | {row['wall_s']:.2f} |")
+    if "schemes" in r:
+        sch = r["schemes"]
+        lines += ["", f"Every scheme on the same start-up ({sch['t_end_s']:g} s at dt = "
+                  f"{sch['dt_s']:g} s, native engine):", "",
+                  "| scheme | wall [s] | us/step | cost / newmark (target) | iterations/step | "
+                  "located events/step |", "|---|---|---|---|---|---|"]
+        for name, row in sch["runs"].items():
+            lines.append(f"| {name} | {row['wall_s']:.2f} | {row['us_per_step']:.2f} | "
+                         f"{row['cost_vs_newmark']:.2f} (<= {row['target_cost_vs_newmark']:g})"
+                         f" | {row['iterations_per_step']:.2f} | {row['events_per_step']:.4f} |")
     sc = r["scaling"]
     lines += ["", f"Cost per step against the model's size ({sc['window_s'] * 1e3:g} ms from "
               f"rest at dt = {sc['dt_s']:g} s):", "",

@@ -4,6 +4,7 @@ and 4 of coupling.bench.suite). ``python -m coupling.bench.startup SPEC`` is the
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import resource
@@ -27,6 +28,9 @@ def _child(spec: dict) -> dict:
 
     scene = load_scene("grinder")
     scene = _short(scene, spec["t_end"], spec["dt"])
+    if spec.get("scheme"):
+        scene = dataclasses.replace(scene, solver=dataclasses.replace(
+            scene.solver, scheme=spec["scheme"]))
     modes = read_modes(spec["modes"]) if spec["modes"] else \
         synthetic_housing(scene, spec["n_modes"])
     w0 = time.perf_counter()
@@ -38,7 +42,8 @@ def _child(spec: dict) -> dict:
             "iterations_per_step": stats.mean_iterations, "factorizations": stats.factorizations,
             "energy_residual": stats.energy_residual, "engine": result.meta["engine"],
             "peak_impact_force_N": float(np.max(np.abs(result.signals["bevel_impact_force_N"]))),
-            "maxrss_MB": _peak_rss_MB(),
+            "events_per_step": stats.extra.get("events", 0) / max(stats.steps, 1),
+            "scheme": scene.solver.scheme, "maxrss_MB": _peak_rss_MB(),
             "recorded_MB": held / 2 ** 20, "n_dof": len(result.layout.get("dof_names", []))}
 
 
@@ -81,6 +86,40 @@ def startup(modes_file, dt: float, t_end: float, repeats: int, n_modes: int, say
         f"iterations/step, peak memory {med['maxrss_MB']:.0f} MB (one step: "
         f"{base['maxrss_MB']:.0f} MB)")
     return med
+
+
+# ------------------------------------------------- 3b: every scheme, the same start-up
+#: The schemes the bench compares, and what issue 19 asks of each against native newmark
+#: at the same dt (its cost ratio at most).
+SCHEME_TARGETS = {"newmark": 1.0, "newmark-events": 3.0, "generalized-alpha": 1.5,
+                  "bathe": 2.5}
+
+
+def every_scheme(modes_file, dt: float, t_end: float, repeats: int, n_modes: int,
+                 say) -> dict:
+    """Each scheme's start-up on the native engine (median of ``repeats`` child runs):
+    wall time [s], cost per step [us], iterations and located events per step, and the
+    cost against native newmark at the same dt."""
+    out = {}
+    for scheme in SCHEME_TARGETS:
+        spec = {"engine": "native", "dt": dt, "t_end": t_end, "modes": modes_file,
+                "n_modes": n_modes, "scheme": scheme}
+        runs = sorted((_in_child(spec) for _ in range(max(1, repeats))),
+                      key=lambda r: r["wall_s"])
+        med = runs[len(runs) // 2]
+        if med["engine"] != "native":
+            raise RuntimeError(f"gears bench: scheme {scheme} did not run natively")
+        med["us_per_step"] = 1e6 * med["loop_s"] / med["steps"]
+        out[scheme] = med
+    base = out["newmark"]["us_per_step"]
+    for scheme, med in out.items():
+        med["cost_vs_newmark"] = med["us_per_step"] / base
+        med["target_cost_vs_newmark"] = SCHEME_TARGETS[scheme]
+        say(f"    {scheme:18s} {med['wall_s']:6.2f} s in all, {med['us_per_step']:7.2f} "
+            f"us/step ({med['cost_vs_newmark']:.2f}x newmark), "
+            f"{med['iterations_per_step']:.2f} iterations and {med['events_per_step']:.4f} "
+            "located events per step")
+    return out
 
 
 # -------------------------------------------------------------- 4: against Python

@@ -44,7 +44,7 @@ from coupling.bench.common import _short, synthetic_housing
 from coupling.bench.ladder import accuracy
 from coupling.bench.report import _cpu, markdown
 from coupling.bench.scaling import linear_rotor_bench, scaling
-from coupling.bench.startup import against_python, startup
+from coupling.bench.startup import against_python, every_scheme, startup
 from rotor import native
 
 
@@ -89,6 +89,11 @@ def run_bench(out: Path, repeats: int = 3, quick: bool = False, python_window_s:
         runs["scene_dt"] = startup(modes_file, scene.solver.dt_s, t_end, repeats, n_modes, say)
     report["grinder"] = dict(runs, t_end_s=t_end, recommended_dt_s=dt_rec,
                              scene_dt_s=scene.solver.dt_s, modes=n_modes, modes_file=modes_file)
+    dt_schemes = 1e-5
+    say(f"gears bench: 3b. every scheme on the same start-up at dt = {dt_schemes:g} s")
+    report["schemes"] = {"dt_s": dt_schemes, "t_end_s": t_end,
+                         "runs": every_scheme(modes_file, dt_schemes, t_end, repeats,
+                                              n_modes, say)}
     window = min(python_window_s, t_end) if not quick else 0.005
     say(f"gears bench: 4. native against Python on the first {window * 1e3:g} ms")
     vs = against_python(_short(scene, window, dt_rec), modes, window, repeats, say)
