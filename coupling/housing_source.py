@@ -117,8 +117,7 @@ def ensure_modes(request, modes_path: Path, say: Callable[[str], None] = log.inf
     The new file is written beside the old one and then moved over it, so a failed
     computation leaves the previous modes file as it was.
     """
-    import os
-
+    from coupling.run.files import written
     from housing.modes_file import ModesFileError, read_modes, write_modes
 
     modes_path = Path(modes_path)
@@ -138,7 +137,6 @@ def ensure_modes(request, modes_path: Path, say: Callable[[str], None] = log.inf
                               f"gmsh), which cannot be imported: {exc}") from None
     data, report = compute_modes(request, progress=progress)
     if data is not None:              # None on the other MPI ranks
-        partial = modes_path.with_name(modes_path.name + ".partial")
-        write_modes(partial, data)
-        os.replace(partial, modes_path)
+        with written(modes_path) as partial:
+            write_modes(partial, data)
     return data, report

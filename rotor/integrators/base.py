@@ -20,6 +20,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .. import stop
+from ..sampling import step_grid
 
 
 #: A run whose mechanical energy exceeds this multiple of its budget (initial energy plus
@@ -198,12 +199,10 @@ def integrate(model, stepper, t_end: float, dt: float, q0=None, v0=None, t0: flo
         on_step(s, None)
     # Whole steps of the nominal dt (so that factorizations are reused), and a shorter
     # last step if t_end is not a multiple of dt.
-    n_steps = int(math.floor((t_end - t0) / dt * (1 + 1e-12)))
-    last_h = t_end - (t0 + n_steps * dt)
+    n_steps, last_h = step_grid(t_end, dt, t0)
     # A generator, not a list: the step count is checked before a run starts
     # (coupling/run/limits.py), but the loop itself must not set memory aside per step.
-    steps = itertools.chain(itertools.repeat(dt, n_steps),
-                            [last_h] if last_h > 1e-9 * dt else [])
+    steps = itertools.chain(itertools.repeat(dt, n_steps), [last_h] if last_h else [])
     wall0 = last_report = time.perf_counter()
     try:
         for k, h in enumerate(steps, start=1):

@@ -3,7 +3,6 @@ rotor/native/__init__.py)."""
 from __future__ import annotations
 
 import ctypes
-import math
 import time
 from dataclasses import dataclass
 
@@ -13,7 +12,7 @@ from ..integrators.base import (ENERGY_GAIN_LIMIT, IntegrationError, RunStats, i
                                 non_finite_energy, non_finite_state, step_failed, unstable)
 from .. import stop
 from ..integrators.newton import diverged, no_convergence, no_regime
-from ..sampling import max_samples
+from ..sampling import max_samples, recorder_calls, step_grid
 from .library import (ABI_VERSION, EVENT_STATS, SCHEME_CODES, GkSpec, GkStatus,
                       NativeUnsupported, load)
 
@@ -61,10 +60,8 @@ def _run(plan, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0,
     s0 = initial_state(model, t0, q0, v0)
     # integrate's grid: n_steps of dt from t0, then one of last_h to t_end if it is not a
     # round-off remainder
-    n_steps = int(math.floor((t_end - t0) / dt * (1 + 1e-12)))
-    last_h = t_end - (t0 + n_steps * dt)
-    last_h = last_h if last_h > 1e-9 * dt else 0.0
-    n_calls = n_steps + (1 if last_h > 0 else 0) + 1
+    n_steps, last_h = step_grid(t_end, dt, t0)
+    n_calls = recorder_calls(t_end, dt, t0)
     out = _output(len(plan.names), model.n, n_calls, t_end - t0, sample_interval,
                   state_interval, t_end)
     init = {k: np.ascontiguousarray(x, float) for k, x in
