@@ -55,7 +55,7 @@ def study_response(scene, args, out: Path, modes=None) -> int:
         settle_periods=args.settle_periods or (30 if quick else 200),
         sample_periods=8 if quick else 12, ds_max=args.ds_max,
         max_points=args.max_points or (6 if quick else 40), seed_time=args.seed_time,
-        engine=args.engine, startup_points=args.startup_points)
+        engine=args.engine or "auto", startup_points=args.startup_points)
     say(f"gears study response: {scene.name!r} in {args.parameter} over [{lo:g}, {hi:g}] "
         f"[{PARAMETERS[args.parameter]}]; output in {out}/")
     run_response(scene, settings, out, modes=modes, say=say)
@@ -96,5 +96,8 @@ def add_arguments(st) -> None:
     st.add_argument("--startup-points", type=int, default=0, dest="startup_points",
                     help="response: values at which the scene's start-up from rest runs to "
                          "its t_end (which branch a run-up falls on; default none)")
-    st.add_argument("--engine", default="auto", choices=["auto", "python"],
-                    help="response: engine of the time runs (sweeps, seed)")
+    st.add_argument("--engine", default=None, choices=["auto", "native", "python"],
+                    help="response: engine of the time runs (sweeps, seed; default auto: "
+                         "native where the kernel runs the model); accuracy: the engine "
+                         "of the schemes' runs (default native; python: the reference "
+                         "engine)")

@@ -96,6 +96,23 @@ def _chosen(text, known, option: str):
     return names
 
 
+def _accuracy_engine(option) -> str:
+    """`gears study accuracy --engine`: 'native' (the default, and 'auto') when the kernel
+    is built, else an error that names the cure; 'python' as asked. The study does not fall
+    back: its wall times would then be another engine's."""
+    if option == "python":
+        return "python"
+    from rotor import native
+
+    try:
+        native.load()
+    except native.NativeUnavailable as exc:
+        raise GearsInputError(f"gears study accuracy: the native engine is not available "
+                              f"({exc}); build it (./gears builds it) or run the study with "
+                              "--engine python") from None
+    return "native"
+
+
 def _study_numerics(args) -> int:
     from rotor.integrators import SCHEMES
 
@@ -112,10 +129,12 @@ def _study_numerics(args) -> int:
         if unknown:
             raise GearsInputError(f"gears study accuracy: no problem {', '.join(unknown)} "
                                   f"(the ladder has {', '.join(known)})")
-        say(f"gears study accuracy: {', '.join(args.scene or known)}; output in {out}/")
+        engine = _accuracy_engine(args.engine)
+        say(f"gears study accuracy: {', '.join(args.scene or known)} on the {engine} engine; "
+            f"output in {out}/")
         result = study(schemes=schemes, quick=args.quick,
                        repeats=1 if args.quick else args.repeats,
-                       only=args.scene or None, say=say)
+                       only=args.scene or None, say=say, engine=engine)
         files = write_report(result, out)
     else:
         from coupling.studies.stability import run_stability

@@ -17,6 +17,15 @@ revolution), the error of the peak impact force, the largest error
 of the contact onset times, the energy-balance residual, the wall time (one warm-up run,
 then the median of ``repeats``), iterations per step and factorizations. solve_ivp also
 runs as a peer, with its tolerance as the parameter along its line.
+
+Two engines run the schemes: ``native`` (the default; the compiled kernel,
+coupling.studies.accuracy_native, its runs timed without the one-off plan) and ``python``
+(rotor.integrators.integrate, timed with the model's build and the stepper, as before the
+kernel ran every scheme). The native engine's steps cost about 1e3 times less, so its
+ladder goes further down in dt where a problem asks (``native_halvings``), and the
+solve_ivp peer runs at more tolerances (``native_rtols``) so that its curve covers the
+same errors; coupling.studies.accuracy_peer sets newmark-events against it at equal wall
+time.
 """
 from __future__ import annotations
 
@@ -112,12 +121,16 @@ def onsets(t, pen) -> np.ndarray:
 
 
 def ivp_trace(model, t_end, t_eval, method="DOP853", rtol=1e-12) -> tuple[Trace, float]:
-    """The solve_ivp peer's trace on ``t_eval``, and its wall time [s]."""
+    """The solve_ivp peer's trace on ``t_eval``, and its wall time [s]: the whole
+    integrate_ivp call (its first-order system's setup and the segments), not the trace's
+    evaluation of the gear's signals afterwards."""
+    w0 = time.perf_counter()
     run = integrate_ivp(model, t_end, t_eval, method=method, rtol=rtol)
+    wall = time.perf_counter() - w0
     on_step, rows = _observe(model)
     for t, q, v in zip(run.t, run.q, run.v):
         on_step(type("S", (), {"t": t, "q": q, "v": v, "a": np.zeros_like(q)}), None)
-    return _trace(rows), run.wall_s
+    return _trace(rows), wall
 
 
 @dataclass
@@ -130,6 +143,14 @@ class Problem:
     exact: Optional[Callable] = None    # t -> (S, F, onsets) for the exact reference
     dt_ref: float = 0.0             # fine reference run's dt [s] (when not exact)
     note: str = ""
+    native_halvings: int = 0        # halvings of dt the native engine adds below ``dts``
+    native_rtols: tuple = ()        # solve_ivp tolerances the native study adds [-]
+
+    def ladder(self, engine: str) -> list:
+        """The dt ladder [s] an engine runs: ``dts``, and on the native engine
+        ``native_halvings`` more halvings."""
+        extra = self.native_halvings if engine == "native" else 0
+        return list(self.dts) + [self.dts[-1] / 2 ** k for k in range(1, extra + 1)]
 
 
 def _clearance_exact(model):
@@ -154,15 +175,25 @@ def problems(quick: bool = False) -> list[Problem]:
     T = math.pi / mesh_omega()                        # contact duration [s]
     t_clear = 6 * (T + 2 * CLEARANCE_B0 / CLEARANCE_V0)
     n_clear = 4 if quick else 7
+    # On the native engine the ladder goes 5 halvings further (to T / 10 / 2^11 = 0.12 us,
+    # 171k steps in about 0.1 s), to the wall times solve_ivp needs (about 15-30 ms), and
+    # solve_ivp runs from rtol 1e-3 to 1e-12, so that the two curves share wall times and
+    # errors from 1e-3 B0 down (coupling.studies.accuracy_peer). The quick study keeps the
+    # Python study's ladder and tolerances on either engine (the tests compare the two).
     out = [Problem("clearance", clearance_pair, t_clear,
                    [T / 10 / 2 ** k for k in range(n_clear)], CLEARANCE_B0,
                    exact=_clearance_exact(None),
-                   note="exact piecewise solution; contact damping ratio 0.1")]
+                   note="exact piecewise solution; contact damping ratio 0.1",
+                   native_halvings=0 if quick else 5,
+                   native_rtols=() if quick else (1e-3, 1e-4, 1e-9, 1e-12))]
     gp = load_scene("gear-pair")
     out.append(Problem("gear-pair", lambda: build_rotor(gp), 0.01 if quick else 0.03,
                        [4e-5 / 2 ** k for k in range(3 if quick else 5)],
                        gp.gears[0].backlash_m, dt_ref=4e-5 / 2 ** (6 if quick else 9),
-                       note="fine event-located Newmark, confirmed by solve_ivp"))
+                       note="fine event-located Newmark, confirmed by solve_ivp",
+                       # natively down to 6.25e-7 s (48k steps in about 20 ms), the wall
+                       # times of solve_ivp's runs; the reference (7.8e-8 s) stays 8x finer
+                       native_halvings=0 if quick else 2))
     if not quick:
         # The grinder rotor with its pitch errors as a smooth once-per-revolution sinusoid
         # of the same amplitude. The paper's sawtooth jumps at theta = 0, where the gear
@@ -196,6 +227,8 @@ class Row:
     steps: int
     status: str = "ok"
     extra: dict = field(default_factory=dict)
+    engine: str = "python"          # which engine ran the scheme ('' for solve_ivp)
+    prepare_s: float = math.nan     # the native plan's one-off build [s] (not in wall_s)
 
 
 def _run(problem: Problem, scheme: str, dt: float):
@@ -219,14 +252,41 @@ def _errors(trace: Trace, ref_S, ref_peak, ref_onsets, B0, t_end):
     return err_S, err_F, err_on
 
 
-def reference(problem: Problem, say=print) -> dict:
-    """(S(t) callable, peak force, onsets) and the reference's own confirmation."""
+def run_once(problem: Problem, scheme: str, dt: float, engine: str):
+    """(Trace, RunStats) of one run on ``engine`` ('native' or 'python')."""
+    if engine == "native":
+        from coupling.studies import accuracy_native
+
+        return accuracy_native.run(problem, scheme, dt)
+    return _run(problem, scheme, dt)
+
+
+def _timed_run(problem: Problem, scheme: str, dt: float, repeats: int, engine: str):
+    """(Trace, RunStats, wall [s], prepare [s] or nan): a warm-up, then the median of
+    ``repeats``. Python: each run timed whole (the model's build, the stepper, the loop and
+    the observation per step); native: the plan's run alone (accuracy_native)."""
+    if engine == "native":
+        from coupling.studies import accuracy_native
+
+        return accuracy_native.timed_run(problem, scheme, dt, repeats)
+    walls = []
+    for _ in range(repeats + 1):                  # the first is the warm-up
+        w0 = time.perf_counter()
+        trace, stats = _run(problem, scheme, dt)
+        walls.append(time.perf_counter() - w0)
+    wall = statistics.median(walls[1:]) if len(walls) > 1 else walls[0]
+    return trace, stats, wall, math.nan
+
+
+def reference(problem: Problem, say=print, engine: str = "native") -> dict:
+    """(S(t) callable, peak force, onsets) and the reference's own confirmation; the fine
+    run of a problem without an exact solution is on ``engine``."""
     if problem.exact is not None:
         S_of, peak, on = problem.exact(problem.t_end)
         return {"S": S_of, "peak": peak, "onsets": on, "kind": "exact"}
     scheme = "newmark-events" if "newmark-events" in SCHEMES else "newmark"
-    say(f"  {problem.name}: reference {scheme} at dt = {problem.dt_ref:.3g} s")
-    trace, stats = _run(problem, scheme, problem.dt_ref)
+    say(f"  {problem.name}: reference {scheme} at dt = {problem.dt_ref:.3g} s ({engine})")
+    trace, stats = run_once(problem, scheme, problem.dt_ref, engine)
 
     def S_of(t):
         return np.interp(t, trace.t, trace.S)
@@ -241,47 +301,58 @@ def reference(problem: Problem, say=print) -> dict:
         f"to {conf:.2e} B0 in S and {conf_F:.2e} in the peak force on its grid ({wall:.1f} s)")
     return {"S": S_of, "peak": peak, "onsets": on, "kind": scheme,
             "confirmation_err_S_over_B0": conf, "confirmation_err_peak_rel": conf_F,
-            "reference_wall_s": stats.wall_time_s}
+            "reference_wall_s": stats.wall_time_s, "reference_engine": engine}
 
 
-def study(schemes=None, quick: bool = False, repeats: int = 3, only=None, say=print) -> dict:
-    """Run the ladder (the problems named in ``only``, default all); returns
-    {"rows": [Row], "references": {...}}."""
+ENGINES = ("native", "python")
+
+
+def ivp_rtols(problem: Problem, quick: bool, engine: str) -> list:
+    """The solve_ivp peer's tolerances [-] on ``problem``: the Python study's, and on the
+    native engine the problem's ``native_rtols`` too (quick: the two of the tests)."""
+    base = (1e-6, 1e-8) if quick else (1e-5, 1e-6, 1e-7, 1e-8, 1e-10)
+    extra = problem.native_rtols if engine == "native" else ()
+    return sorted(set(base) | set(extra), reverse=True)
+
+
+def study(schemes=None, quick: bool = False, repeats: int = 3, only=None, say=print,
+          engine: str = "native") -> dict:
+    """Run the ladder (the problems named in ``only``, default all) with the schemes on
+    ``engine`` ('native', the compiled kernel, or 'python', the reference engine);
+    returns {"rows": [Row], "references": {...}, "engine": engine}."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine {engine!r}: expected one of {', '.join(ENGINES)}")
     schemes = list(schemes or SCHEMES)
     rows, refs = [], {}
     for p in problems(quick):
         if only and p.name not in only:
             continue
-        say(f"gears study accuracy: {p.name} ({p.note}), t_end = {p.t_end:.4g} s")
-        ref = reference(p, say)
+        say(f"gears study accuracy: {p.name} ({p.note}), t_end = {p.t_end:.4g} s, "
+            f"{engine} engine")
+        ref = reference(p, say, engine)
         refs[p.name] = {k: v for k, v in ref.items() if k not in ("S", "onsets")}
         refs[p.name]["onsets"] = len(ref["onsets"])
         for scheme in schemes:
-            for dt in p.dts:
-                walls = []
-                for k in range(repeats + 1):                  # the first is the warm-up
-                    w0 = time.perf_counter()
-                    try:
-                        trace, stats = _run(p, scheme, dt)
-                        status = "ok"
-                    except Exception as exc:                   # noqa: BLE001 (reported)
-                        status, trace, stats = f"failed: {exc}", None, None
-                        break
-                    walls.append(time.perf_counter() - w0)
-                if trace is None:
+            for dt in p.ladder(engine):
+                try:
+                    trace, stats, wall, prep = _timed_run(p, scheme, dt, repeats, engine)
+                except Exception as exc:                   # noqa: BLE001 (reported)
                     rows.append(Row(p.name, scheme, dt, math.nan, math.nan, math.nan, math.nan,
-                                    math.nan, math.nan, 0, 0, status))
+                                    math.nan, math.nan, 0, 0, f"failed: {exc}",
+                                    engine=engine))
                     continue
                 e_S, e_F, e_on = _errors(trace, ref["S"], ref["peak"], ref["onsets"], p.B0,
                                          p.t_end)
-                wall = statistics.median(walls[1:]) if len(walls) > 1 else walls[0]
                 rows.append(Row(p.name, scheme, dt, wall, e_S, e_F, e_on, stats.energy_residual,
-                                stats.mean_iterations, stats.factorizations, stats.steps))
+                                stats.mean_iterations, stats.factorizations, stats.steps,
+                                engine=engine, prepare_s=prep))
                 say(f"  {scheme:18s} dt = {dt:9.3g} s: S {e_S:9.2e} B0, peak {e_F:9.2e}, "
                     f"onsets {e_on:9.2e} s, energy {stats.energy_residual:8.1e}, "
-                    f"{wall:7.3f} s")
-        # The peer: solve_ivp along its tolerance.
-        for rtol in ((1e-6, 1e-8) if quick else (1e-5, 1e-6, 1e-7, 1e-8, 1e-10)):
+                    f"{wall:9.2e} s")
+        # The peer: solve_ivp along its tolerance, output on the Python ladder's finest grid
+        # (the native ladder's finer ones would make it output, and the trace evaluate,
+        # 32 times more samples for nothing: the errors are read at the samples).
+        for rtol in ivp_rtols(p, quick, engine):
             grid = np.arange(0, int(round(p.t_end / p.dts[-1])) + 1) * p.dts[-1]
             walls = []
             for k in range(repeats + 1):
@@ -290,16 +361,16 @@ def study(schemes=None, quick: bool = False, repeats: int = 3, only=None, say=pr
             wall = statistics.median(walls[1:]) if len(walls) > 1 else walls[0]
             e_S, e_F, e_on = _errors(trace, ref["S"], ref["peak"], ref["onsets"], p.B0, p.t_end)
             rows.append(Row(p.name, "solve_ivp-DOP853", rtol, wall, e_S, e_F, e_on, math.nan,
-                            math.nan, 0, 0, "ok", {"parameter": "rtol"}))
+                            math.nan, 0, 0, "ok", {"parameter": "rtol"}, engine=""))
             say(f"  {'solve_ivp-DOP853':18s} rtol = {rtol:7.0e}: S {e_S:9.2e} B0, peak "
-                f"{e_F:9.2e}, {wall:7.3f} s")
-    return {"rows": rows, "references": refs}
+                f"{e_F:9.2e}, {wall:9.2e} s")
+    return {"rows": rows, "references": refs, "engine": engine}
 
 
 # ------------------------------------------------------------------------------ report
 CSV_COLUMNS = ("scene", "scheme", "dt", "wall_s", "err_S_over_B0", "err_peak_force_rel",
                "err_onset_s", "energy_residual", "iterations_per_step", "factorizations",
-               "steps", "status")
+               "steps", "status", "engine", "prepare_s")
 
 
 def slope(rows, key="err_S_over_B0") -> float:
@@ -323,9 +394,12 @@ def error_at_wall(rows, wall: float, key="err_S_over_B0") -> float:
 
 def write_report(result: dict, out_dir: Path) -> list[Path]:
     """Write the study's ``result`` (:func:`study`) into ``out_dir``: results.csv,
-    references.json, report.md and the plots work_precision.png (error against wall
-    time [s]) and convergence.png (error against dt [s]); returns the paths of the
-    report, the table and the plots."""
+    references.json, comparison.json (newmark-events against solve_ivp at equal wall time
+    on the clearance oscillator, coupling.studies.accuracy_peer), report.md and the plots
+    work_precision.png (error against wall time [s]) and convergence.png (error against
+    dt [s]); returns the paths of the report, the table and the plots."""
+    from coupling.studies.accuracy_peer import compare
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -340,25 +414,49 @@ def write_report(result: dict, out_dir: Path) -> list[Path]:
         for r in rows:
             w.writerow([getattr(r, c) for c in CSV_COLUMNS])
     (out / "references.json").write_text(json.dumps(result["references"], indent=2) + "\n")
+    peer = compare(rows)
+    (out / "comparison.json").write_text(json.dumps(peer, indent=2) + "\n")
     scenes = list(dict.fromkeys(r.scene for r in rows))
     schemes = list(dict.fromkeys(r.scheme for r in rows))
     lines = ["# Error against run time", "",
              "Errors: max |S - S_ref| / B0 over the run; |peak impact force - reference| / "
              "reference; the largest error of a contact onset time [s]; the energy-balance "
              "residual (largest over the run, relative). Wall time: median of repeated runs "
-             "after a warm-up, Python engine, this machine.", ""]
+             "after a warm-up, this machine; " + _timed(result.get("engine", "python"), rows),
+             ""]
     for scene in scenes:
-        lines += _scene_section(scene, result["references"].get(scene, {}), rows, schemes)
+        lines += _scene_section(scene, result["references"].get(scene, {}), rows, schemes,
+                                peer if peer.get("scene") == scene else {})
     (out / "report.md").write_text("\n".join(lines) + "\n")
     _plot_errors(plt, out, rows, scenes, schemes)
     return [out / "report.md", out / "results.csv", out / "work_precision.png",
             out / "convergence.png"]
 
 
-def _scene_section(scene: str, ref: dict, rows, schemes) -> list[str]:
+def _timed(engine: str, rows) -> str:
+    """What report.md's wall times measure, for the engine that ran the schemes."""
+    ivp = ("solve_ivp: its whole integrate_ivp call (setup and segments), not the "
+           "evaluation of its trace afterwards.")
+    if engine != "native":
+        return ("Python engine: each run whole (the model's build, the stepper, the loop and "
+                "the observation of the gear's signals every step); " + ivp)
+    prep = [r.prepare_s for r in rows if r.prepare_s == r.prepare_s]
+    return ("native engine (the compiled kernel): the plan's run alone (Plan.run: the kernel's "
+            "loop, its output buffers and the call), every step recorded; the plan (the model's "
+            "build and rotor.native.prepare), a one-off per problem, scheme and dt, is not timed"
+            + (f" (it took {min(prep) * 1e3:.2g} to {max(prep) * 1e3:.2g} ms)" if prep else "")
+            + "; " + ivp)
+
+
+def _scene_section(scene: str, ref: dict, rows, schemes, peer: dict) -> list[str]:
     """report.md's section of one problem: its reference, every run's errors, the
-    observed orders, the errors at equal wall time and the recommended settings."""
+    observed orders, the errors at equal wall time (against plain Newmark; and against
+    solve_ivp when ``peer``, accuracy_peer.compare's result, is this problem's) and the
+    recommended settings."""
+    from coupling.studies.accuracy_peer import report_lines
+
     lines = [f"## {scene}", "", f"Reference: {ref.get('kind', '?')}"
+             + (f" ({ref['reference_engine']} engine)" if "reference_engine" in ref else "")
              + (f", confirmed by solve_ivp (DOP853, rtol 1e-12, events) to "
                 f"{ref['confirmation_err_S_over_B0']:.2e} B0 in S and "
                 f"{ref['confirmation_err_peak_rel']:.2e} in the peak force"
@@ -376,6 +474,7 @@ def _scene_section(scene: str, ref: dict, rows, schemes) -> list[str]:
         f"{s} {slope([r for r in rows if r.scene == scene and r.scheme == s]):.2f}"
         for s in schemes if not s.startswith("solve_ivp")), ""]
     lines += _equal_wall_table(scene, rows, schemes)
+    lines += report_lines(peer)
     lines += ["Recommended settings (the fastest run that reaches each accuracy):", ""]
     for target, key, what in ((1e-2, "err_S_over_B0", "S within 1 % of B0"),
                               (1e-3, "err_S_over_B0", "S within 0.1 % of B0"),
