@@ -122,3 +122,65 @@ def test_grinder_fine_reference_is_confirmed_by_solve_ivp_through_the_first_cont
     assert len(ref["onsets"]) == 1 and ref["peak"] > 100.0, (ref["onsets"], ref["peak"])
     assert ref["confirmation_err_S_over_B0"] < 3e-7, ref["confirmation_err_S_over_B0"]
     assert ref["confirmation_err_peak_rel"] < 1e-5, ref["confirmation_err_peak_rel"]
+
+
+@pytest.mark.parametrize("scheme", ["newmark", "newmark-events", "generalized-alpha", "bathe"])
+def test_native_study_traces_are_the_python_engines_on_the_quick_problems(scheme):
+    """The native engine's study runs are the reference engine's (README, "The compiled
+    engine": the engines agree to round-off): on the quick study's problems (the clearance
+    oscillator, dt = T/10 ... T/80; the gear pair, dt = 40 ... 10 us), the traces the study
+    judges (S without its pitch-error term, the impact force, both flanks' penetrations, at
+    the same step times) within 1e-9 of each signal's peak (measured at most 1.6e-11, on
+    Bathe), the same steps and factorizations, the energy residual within 1e-5 of itself
+    (measured at most 8e-7, newmark-events on the grinder) or 1e-14 (its round-off floor
+    on the undamped gear pair: measured 3.903e-13 against 3.895e-13) and the iterations
+    within 5 % (the same but on Bathe, where round-off decides a few convergence tests:
+    877 against 863 on the clearance oscillator). Neither quick problem has pitch errors,
+    so the full study's grinder (its sinusoidal pitch errors in S) runs too, at its
+    coarsest dt (40 us) through its first contact (5 ms; traces within 1.2e-14)."""
+    import dataclasses
+
+    from coupling.studies.accuracy import problems, run_once
+
+    quick = problems(quick=True)
+    grinder = next(p for p in problems(quick=False) if p.name == "grinder")
+    cases = [(p, dt) for p in quick for dt in p.dts]
+    cases.append((dataclasses.replace(grinder, t_end=GRINDER_WINDOW), grinder.dts[0]))
+    for p, dt in cases:
+        py, s_py = run_once(p, scheme, dt, "python")
+        nat, s_nat = run_once(p, scheme, dt, "native")
+        assert np.array_equal(nat.t, py.t), (p.name, dt)
+        for name in ("S", "F", "pen"):
+            a, b = getattr(py, name), getattr(nat, name)
+            peak = np.max(np.abs(a))
+            assert np.max(np.abs(b - a)) <= 1e-9 * peak, (p.name, dt, name)
+        assert s_nat.steps == s_py.steps and s_nat.factorizations == s_py.factorizations
+        assert s_nat.energy_residual == pytest.approx(s_py.energy_residual, rel=1e-5,
+                                                      abs=1e-14)
+        assert abs(s_nat.iterations - s_py.iterations) <= 0.05 * s_py.iterations
+
+
+def test_scheme_against_solve_ivp_at_equal_wall_time_closed_forms():
+    """coupling.studies.accuracy_peer.compare on closed forms: a scheme with error
+    1e-6 (w / 0.01 s)^-2 and a peer 100x less accurate at every wall time from 0.01 to
+    0.04 s read a ratio of 100 at each shared wall time (the power laws are straight in
+    log-log, so the interpolation is exact): the target met. A peer 100x *more* accurate
+    from 0.02 s on fails it there, and the report says from where."""
+    from coupling.studies.accuracy_peer import compare, report_lines
+
+    walls = [0.005, 0.01, 0.02, 0.04]
+    mine = [Row("c", "newmark-events", 1e-6 * w, w, 1e-6 * (w / 0.01) ** -2, 0, 0, 0, 1, 1,
+                20000) for w in walls]
+
+    def peer(factor):
+        return [Row("c", "solve_ivp-DOP853", 1e-6, w, factor(w) * 1e-6 * (w / 0.01) ** -2, 0, 0,
+                    0, 0, 0, 0, "ok", {"rhs_evaluations": 500, "segments": 10})
+                for w in walls[1:]]
+    c = compare(mine + peer(lambda w: 100.0), scene="c")
+    assert c["shared_wall_s"] == [0.01, 0.04] and c["judged"] == 3
+    assert all(p["ratio"] == pytest.approx(100.0) for p in c["points"])
+    assert c["meets_target"]
+    c = compare(mine + peer(lambda w: 100.0 if w < 0.015 else 0.01), scene="c")
+    assert not c["meets_target"] and c["fails_from"]["wall_s"] == 0.02
+    assert c["holds_to"]["wall_s"] == 0.01
+    assert "below it from 0.02 s on" in "\n".join(report_lines(c))

@@ -127,10 +127,39 @@ def ivp_trace(model, t_end, t_eval, method="DOP853", rtol=1e-12) -> tuple[Trace,
     w0 = time.perf_counter()
     run = integrate_ivp(model, t_end, t_eval, method=method, rtol=rtol)
     wall = time.perf_counter() - w0
+    return _ivp_observed(model, run), wall
+
+
+def _ivp_observed(model, run) -> Trace:
+    """The Trace of a solve_ivp run (the gear's signals evaluated at its output)."""
     on_step, rows = _observe(model)
     for t, q, v in zip(run.t, run.q, run.v):
         on_step(type("S", (), {"t": t, "q": q, "v": v, "a": np.zeros_like(q)}), None)
-    return _trace(rows), wall
+    return _trace(rows)
+
+
+#: The native study's least total of timed runs [s]: a run shorter than a tenth of this
+#: is repeated beyond ``repeats`` (at most MAX_REPEATS times), so that the median of a
+#: sub-millisecond run does not rest on three samples on a shared machine.
+MIN_TIMED_S = 0.2
+MAX_REPEATS = 200
+
+
+def timed_median(run, repeats: int, min_total_s: float = 0.0):
+    """(the last result of ``run()``, the median wall time [s] of its timed calls): one
+    warm-up call, then ``repeats`` timed ones, and more while they total less than
+    ``min_total_s`` [s] (at most MAX_REPEATS); the warm-up's time alone when ``repeats``
+    is 0."""
+    walls = []
+    while True:
+        w0 = time.perf_counter()
+        out = run()
+        walls.append(time.perf_counter() - w0)
+        timed = walls[1:]
+        if len(timed) >= repeats and (repeats == 0 or sum(timed) >= min_total_s
+                                      or len(timed) >= MAX_REPEATS):
+            break
+    return out, (statistics.median(timed) if timed else walls[0])
 
 
 @dataclass
@@ -269,12 +298,7 @@ def _timed_run(problem: Problem, scheme: str, dt: float, repeats: int, engine: s
         from coupling.studies import accuracy_native
 
         return accuracy_native.timed_run(problem, scheme, dt, repeats)
-    walls = []
-    for _ in range(repeats + 1):                  # the first is the warm-up
-        w0 = time.perf_counter()
-        trace, stats = _run(problem, scheme, dt)
-        walls.append(time.perf_counter() - w0)
-    wall = statistics.median(walls[1:]) if len(walls) > 1 else walls[0]
+    (trace, stats), wall = timed_median(lambda: _run(problem, scheme, dt), repeats)
     return trace, stats, wall, math.nan
 
 
@@ -305,6 +329,7 @@ def reference(problem: Problem, say=print, engine: str = "native") -> dict:
 
 
 ENGINES = ("native", "python")
+CSV_EXTRA = ("rhs_evaluations", "segments")     # solve_ivp's, from Row.extra
 
 
 def ivp_rtols(problem: Problem, quick: bool, engine: str) -> list:
@@ -354,14 +379,16 @@ def study(schemes=None, quick: bool = False, repeats: int = 3, only=None, say=pr
         # 32 times more samples for nothing: the errors are read at the samples).
         for rtol in ivp_rtols(p, quick, engine):
             grid = np.arange(0, int(round(p.t_end / p.dts[-1])) + 1) * p.dts[-1]
-            walls = []
-            for k in range(repeats + 1):
-                trace, wall = ivp_trace(p.build(), p.t_end, grid, rtol=rtol)
-                walls.append(wall)
-            wall = statistics.median(walls[1:]) if len(walls) > 1 else walls[0]
+            model = p.build()
+            run, wall = timed_median(
+                lambda: integrate_ivp(model, p.t_end, grid, method="DOP853", rtol=rtol),
+                repeats, MIN_TIMED_S if engine == "native" else 0.0)
+            trace = _ivp_observed(model, run)
             e_S, e_F, e_on = _errors(trace, ref["S"], ref["peak"], ref["onsets"], p.B0, p.t_end)
             rows.append(Row(p.name, "solve_ivp-DOP853", rtol, wall, e_S, e_F, e_on, math.nan,
-                            math.nan, 0, 0, "ok", {"parameter": "rtol"}, engine=""))
+                            math.nan, 0, 0, "ok", {"parameter": "rtol",
+                                                   "rhs_evaluations": run.rhs_evaluations,
+                                                   "segments": run.segments}, engine=""))
             say(f"  {'solve_ivp-DOP853':18s} rtol = {rtol:7.0e}: S {e_S:9.2e} B0, peak "
                 f"{e_F:9.2e}, {wall:9.2e} s")
     return {"rows": rows, "references": refs, "engine": engine}
@@ -410,9 +437,10 @@ def write_report(result: dict, out_dir: Path) -> list[Path]:
     rows = result["rows"]
     with open(out / "results.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(CSV_COLUMNS)
+        w.writerow(CSV_COLUMNS + CSV_EXTRA)
         for r in rows:
-            w.writerow([getattr(r, c) for c in CSV_COLUMNS])
+            w.writerow([getattr(r, c) for c in CSV_COLUMNS]
+                       + [r.extra.get(c, "") for c in CSV_EXTRA])
     (out / "references.json").write_text(json.dumps(result["references"], indent=2) + "\n")
     peer = compare(rows)
     (out / "comparison.json").write_text(json.dumps(peer, indent=2) + "\n")
@@ -514,7 +542,7 @@ def _equal_wall_table(scene: str, rows, schemes) -> list[str]:
             walls = [x.wall_s for x in rs]
             inside = rs and min(walls) <= r.wall_s <= max(walls)
             e = error_at_wall(rs, r.wall_s) if inside else math.nan
-            cells.append(f"{r.err_S_over_B0 / e:.1f}" if e == e and e > 0 else "")
+            cells.append(f"{r.err_S_over_B0 / e:.3g}" if e == e and e > 0 else "")
         lines.append(f"| {r.dt:.3g} | {r.wall_s:.3g} | {r.err_S_over_B0:.2e} | "
                      + " | ".join(cells) + " |")
     lines.append("")

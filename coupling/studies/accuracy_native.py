@@ -16,7 +16,6 @@ engine computes the same as S - E(q)); the impact force [N] and the flanks' pene
 """
 from __future__ import annotations
 
-import statistics
 import time
 
 import numpy as np
@@ -63,13 +62,12 @@ def run(problem, scheme: str, dt: float):
 
 def timed_run(problem, scheme: str, dt: float, repeats: int):
     """(Trace, RunStats, wall [s], prepare [s]): one warm-up run of the plan, then the
-    median wall time of ``repeats`` more (the warm-up's alone when ``repeats`` is 0). A
-    failed run raises the kernel's IntegrationError, as the Python engine's does."""
+    median wall time of ``repeats`` more, and of as many more as make 0.2 s of timed runs
+    (accuracy.timed_median; the warm-up's alone when ``repeats`` is 0). A failed run
+    raises the kernel's IntegrationError, as the Python engine's does."""
+    from coupling.studies.accuracy import MIN_TIMED_S, timed_median
+
     plan, gear, prepare_s = prepared(problem, scheme, dt)
-    walls = []
-    for _ in range(repeats + 1):                      # the first is the warm-up
-        w0 = time.perf_counter()
-        recording, stats = plan.run(problem.t_end, dt, sample_interval=0.0)
-        walls.append(time.perf_counter() - w0)
-    wall = statistics.median(walls[1:]) if len(walls) > 1 else walls[0]
+    (recording, stats), wall = timed_median(
+        lambda: plan.run(problem.t_end, dt, sample_interval=0.0), repeats, MIN_TIMED_S)
     return trace_of(recording, gear), stats, wall, prepare_s

@@ -21,6 +21,7 @@ import numpy as np
 from coupling.studies.accuracy import error_at_wall
 
 PEER = "solve_ivp-DOP853"
+LONG_RUN_STEPS = 10_000     # runs long enough for a cost per step
 
 
 def _curve(rows, scene: str, scheme: str) -> list:
@@ -60,15 +61,31 @@ def compare(rows, scene: str = "clearance", scheme: str = "newmark-events",
     # What the scheme reaches before the peer's cheapest run ends (no ratio there).
     before = [r for r in mine if r.wall_s < peer[0].wall_s]
     at_peer_errors = [{"rtol": r.dt, "err_peer": r.err_S_over_B0, "wall_peer_s": r.wall_s,
-                       "wall_scheme_s": wall_at_error(mine, r.err_S_over_B0)} for r in peer]
+                       "wall_scheme_s": wall_at_error(mine, r.err_S_over_B0)}
+                      for r in sorted(peer, key=lambda r: -r.dt)]
+    failing = [p for p in judged if p["ratio"] < target]
     return {"scene": scene, "scheme": scheme, "peer": PEER, "target": target, "below": below,
             "shared_wall_s": [lo, hi] if lo <= hi else [],
             "points": points, "judged": len(judged),
             "min_ratio": min((p["ratio"] for p in judged), default=math.nan),
             "max_ratio": max((p["ratio"] for p in judged), default=math.nan),
-            "meets_target": bool(judged) and all(p["ratio"] >= target for p in judged),
+            "meets_target": bool(judged) and not failing,
+            # the first judged wall time at which the ratio is below the target, and the
+            # judged ones before it (all at or above it)
+            "fails_from": failing[0] if failing else None,
+            "holds_to": max((p for p in judged if not failing
+                             or p["wall_s"] < failing[0]["wall_s"]),
+                            key=lambda p: p["wall_s"], default=None),
             "peer_wall_s": [peer[0].wall_s, peer[-1].wall_s],
             "peer_err": [min(r.err_S_over_B0 for r in peer), max(r.err_S_over_B0 for r in peer)],
+            "peer_rhs_evaluations": [r.extra.get("rhs_evaluations") for r in peer],
+            "peer_segments": max((r.extra.get("segments", 0) for r in peer), default=0),
+            "peer_us_per_evaluation": [1e6 * r.wall_s / r.extra["rhs_evaluations"]
+                                       for r in peer if r.extra.get("rhs_evaluations")],
+            # per step on the long runs only, where the call's fixed cost (about 0.2 ms
+            # natively: buffers, the initial acceleration) is a few percent
+            "scheme_us_per_step": [1e6 * r.wall_s / r.steps for r in mine
+                                   if r.steps >= LONG_RUN_STEPS],
             "scheme_before_peer": [{"dt": r.dt, "wall_s": r.wall_s, "err": r.err_S_over_B0}
                                    for r in before],
             "at_peer_errors": at_peer_errors}
@@ -94,6 +111,7 @@ def report_lines(c: dict) -> list[str]:
         verdict = "met" if c["meets_target"] else "NOT met"
         lines.append(f"Target {verdict}: over the {c['judged']} judged wall times the ratio "
                      f"runs from {c['min_ratio']:.3g} to {c['max_ratio']:.3g}.")
+        lines[-1] += _where_it_fails(c)
     else:
         lines.append("No shared wall time at which the scheme's error is within the range: "
                      "no ratio to judge.")
@@ -113,14 +131,47 @@ def report_lines(c: dict) -> list[str]:
         lines.append(f"| {a['rtol']:.0e} | {a['err_peer']:.2e} | {a['wall_peer_s']:.3g} | "
                      + (f"{a['wall_scheme_s']:.3g} | {a['wall_peer_s'] / a['wall_scheme_s']:.3g}"
                         if ok else " | ") + " |")
-    lines += ["", f"solve_ivp's cost hardly depends on its tolerance: its runs take "
-              f"{c['peer_wall_s'][0]:.3g} to {c['peer_wall_s'][1]:.3g} s for errors from "
-              f"{c['peer_err'][1]:.2e} down to {c['peer_err'][0]:.2e} B0 (on a piecewise "
-              "linear problem with its switches located as events, each smooth piece is "
-              "integrated to its tolerance, and the cost is the Python calls per step and per "
-              "event, not the tolerance), while a fixed-step scheme's error falls as dt^2 "
-              "with its cost growing as 1/dt.", ""]
+    lines += ["", _why(c), ""]
     return lines
+
+
+def _where_it_fails(c: dict) -> str:
+    """Where along the shared wall times the ratio drops below the target ('' if never)."""
+    h, f = c["holds_to"], c["fails_from"]
+    if f is None:
+        return ""
+    text = f" It is at least {c['target']:g} "
+    if h is not None:
+        text += (f"up to {h['wall_s']:.3g} s ({c['scheme']} at {h['err_scheme']:.2e} B0, "
+                 f"solve_ivp at {h['err_peer']:.2e} B0) and ")
+    text += (f"below it from {f['wall_s']:.3g} s on ({c['scheme']} at {f['err_scheme']:.2e} "
+             f"B0, solve_ivp at {f['err_peer']:.2e} B0, ratio {f['ratio']:.3g}: ")
+    if f["ratio"] < 1:
+        return text + "solve_ivp the more accurate for the same time)."
+    return text + f"{c['scheme']} still the more accurate, by less)."
+
+
+def _why(c: dict) -> str:
+    """Why the two curves cross, in the measured numbers of :func:`compare`'s result."""
+    text = (f"Why: solve_ivp's cost hardly depends on its tolerance: its runs take "
+            f"{c['peer_wall_s'][0]:.3g} to {c['peer_wall_s'][1]:.3g} s for errors from "
+            f"{c['peer_err'][1]:.2e} down to {c['peer_err'][0]:.2e} B0.")
+    evals = [e for e in c.get("peer_rhs_evaluations", []) if e]
+    per_eval = c.get("peer_us_per_evaluation", [])
+    if evals and per_eval:
+        text += (f" Between switches the problem is linear and smooth, and the switches are "
+                 f"located as events ({c['peer_segments']} smooth pieces): the 8th-order "
+                 f"DOP853 covers the whole run in {min(evals)} to {max(evals)} right-hand-side "
+                 f"evaluations (loosest to tightest tolerance), each a Python call of "
+                 f"{min(per_eval):.0f} to {max(per_eval):.0f} us.")
+    per_step = c.get("scheme_us_per_step", [])
+    if per_step:
+        text += (f" {c['scheme']} is second order: its error falls as dt^2 while its cost "
+                 f"grows as 1/dt, at {min(per_step):.2f} to {max(per_step):.2f} us per step "
+                 f"natively (its runs of 10k steps or more), so below the errors it reaches in solve_ivp's time, each "
+                 f"tenfold in accuracy costs it about 3.2 times the wall time, and solve_ivp "
+                 f"almost none.")
+    return text
 
 
 def _range(r) -> str:
