@@ -15,7 +15,8 @@ Where each README command is run to success (here unless another file is named):
   `gears run ... --engine python` -> tests/test_native.py::test_cli_run_native_says_which_
   engine_ran (the coupled grinder's run -> the demo here); `gears export run` ->
   tests/test_run_export.py::test_cli_exports_a_run_from_its_folder_and_its_modes_file;
-  `gears study modes|calibrate|accuracy|stability` -> test_study_*; `gears study contrast`
+  `gears study modes|calibrate|accuracy|stability` -> test_study_* (`gears study accuracy
+  --engine python` -> test_study_accuracy_engine_python_*); `gears study contrast`
   -> tests/test_measure.py::test_contrast_study_end_to_end; `gears measure pickups.csv`
   -> tests/test_measure.py::test_gears_run_writes_pickups_that_gears_measure_reads_back,
   with `--scene` and `--reference-m` -> test_measure_with_a_scene_and_a_reference_level_*;
@@ -478,6 +479,28 @@ def test_study_accuracy_of_the_clearance_oscillator_by_the_command(tmp_path):
             in report)
     ivp = next(r for r in rows if r["scheme"] == "solve_ivp-DOP853" and float(r["dt"]) == 1e-8)
     assert float(ivp["err_S_over_B0"]) < 1e-6
+
+
+def test_study_accuracy_engine_python_against_the_default_native_by_the_command(tmp_path):
+    """`gears study accuracy clearance --quick --schemes newmark-events` on the default
+    engine (native) and with `--engine python` (README, "Time-stepping schemes: accuracy
+    and stability"): the CSV says which engine ran each scheme, the same runs (dt, steps)
+    and the same errors against the exact clearance solution within 1e-9 B0 (the engines
+    agree to round-off: README, "The compiled engine"); report.md says what its wall
+    times measure."""
+    runs = {}
+    for engine, extra in (("native", ()), ("python", ("--engine", "python"))):
+        out = tmp_path / engine
+        ok(gears("study", "accuracy", "clearance", "--quick", "--schemes", "newmark-events",
+                 *extra, "-o", out))
+        with open(out / "results.csv") as f:
+            runs[engine] = [r for r in csv.DictReader(f) if r["scheme"] == "newmark-events"]
+        assert {r["engine"] for r in runs[engine]} == {engine}
+        assert f"{engine} engine" in (out / "report.md").read_text().lower()
+    native, python = runs["native"], runs["python"]
+    assert [(r["dt"], r["steps"]) for r in native] == [(r["dt"], r["steps"]) for r in python]
+    for a, b in zip(native, python):
+        assert abs(float(a["err_S_over_B0"]) - float(b["err_S_over_B0"])) < 1e-9
 
 
 def test_study_stability_of_chosen_cases_and_schemes_by_the_command(tmp_path):
