@@ -28,6 +28,7 @@ from scipy.linalg import lu_factor, lu_solve
 
 from rotor.integrators.base import State, StepFailure
 from rotor.integrators.newmark import NewmarkStepper
+from rotor.partition import interface_failure, partition
 
 RELAXATIONS = ("fixed-point", "aitken")
 
@@ -56,19 +57,13 @@ class PartitionedStepper(NewmarkStepper):
         self.name = f"newmark/{relaxation}"
         self.relaxation, self.interface_rtol = relaxation, interface_rtol
         self.max_interface_iterations, self.aitken_initial = max_interface_iterations, aitken_initial
-        lay = model.layout
-        self.H = lay.extra_indices
-        self.R = np.arange(lay.extra0)
-        b = model.block
-        self.Mb, self.Cb, self.Kb = (np.asarray(x, float) for x in (b.M, b.C, b.K))
+        part = partition(model)
+        self.H = model.layout.extra_indices
+        self.R = np.arange(part.n_rotor)
+        self.Mb, self.Cb, self.Kb = part.Mb, part.Cb, part.Kb
         # What the rotor's bearings put on the housing rows of K and C (their springs and
         # dampers acting on the seats), without the housing's own block.
-        H = np.ix_(self.H, np.arange(model.n))
-        self.K_HX = model.K[H].copy()
-        self.C_HX = model.C[H].copy()
-        self.K_HX[:, self.H] -= self.Kb
-        self.C_HX[:, self.H] -= self.Cb
-        self.S = np.vstack([rows[:, self.H] for rows in lay.seat_rows.values()])
+        self.K_HX, self.C_HX, self.S = part.K_HX, part.C_HX, part.S
         self._housing_lu: dict = {}
         self._housing_factorizations = 0
         self.interface_iterations = 0
@@ -146,19 +141,8 @@ class PartitionedStepper(NewmarkStepper):
         raise StepFailure(self._interface_failure(t1, dt, history))
 
     def _interface_failure(self, t1, dt, history) -> str:
-        first, last = history[0], history[-1]
-        n = len(history)
-        rate = (last / first) ** (1.0 / max(n - 1, 1)) if first > 0 and np.isfinite(last) else np.inf
-        why = (f"the rotor-housing interface did not converge in {n} exchanges at "
-               f"t = {t1:.9g} s (dt = {dt:.3g} s, {self.relaxation}): the seat-motion "
-               f"residual went from {first:.3g} m to {last:.3g} m")
-        if rate > 1.0:
-            why += (f", growing x{rate:.3g} per exchange: the exchange diverges (bearings "
-                    "too stiff for the seats' inertia at this dt); use housing.coupling = "
-                    "'aitken' or 'condensed', or a smaller dt")
-        else:
-            why += f", shrinking x{rate:.3g} per exchange: raise max_interface_iterations"
-        return why
+        return interface_failure(t1, dt, self.relaxation, history[0], history[-1],
+                                 len(history))
 
     def extra_stats(self) -> dict:
         """Interface statistics for the run's summary."""
