@@ -29,6 +29,8 @@ set(GEARS_KERNEL_SOURCES
   rotor/kernel/model.cpp
   rotor/kernel/model.h
   rotor/kernel/numeric.h
+  rotor/kernel/partitioned.cpp
+  rotor/kernel/partitioned.h
   rotor/kernel/recorder.cpp
   rotor/kernel/recorder.h
   rotor/kernel/run.cpp

@@ -363,15 +363,84 @@ def test_an_unstable_run_stops_at_the_same_step_with_the_same_energy_message(sch
     assert_same_run(py, ps, nat, ns)
 
 
-def test_what_the_kernel_does_not_run_falls_back_to_python_and_says_why():
-    """The partitioned couplings are Python-only: the run falls back, one message names
-    the reason, and the result says which engine ran."""
-    hscene, modes = grinder_housing(3.0)
-    hscene = dataclasses.replace(short(hscene, 0.001), housing=dataclasses.replace(
-        hscene.housing, coupling="aitken"))
+def test_what_the_kernel_does_not_run_falls_back_to_python_and_says_why(monkeypatch):
+    """Every scene runs natively; a model the kernel cannot compile (here the motor's
+    torque law made an arbitrary Python callable) falls back: the run goes on in Python,
+    one message names the reason, and the result says which engine ran."""
+    import coupling.run.simulate as sim
+
+    def build_with_a_python_law(scene, modes=None):
+        model = build_rotor(scene, modes)
+        motor_el = next(e for e in model.nonlinear if type(e).__name__ == "_MotorTorque")
+        motor_el.motor = dataclasses.replace(motor_el.motor, T0=lambda w: 0.5)
+        return model
+
+    from coupling.scene.build import build_rotor
+    monkeypatch.setattr(sim, "build_rotor", build_with_a_python_law)
     messages = []
-    result, _ = simulate(hscene, modes=modes, engine="native", say=messages.append)
-    assert result.meta["engine"] == "python" and "aitken" in messages[0]
+    result, _ = simulate(short(load_scene("gear-pair"), 0.001), engine="native",
+                         say=messages.append)
+    assert result.meta["engine"] == "python" and "torque law" in messages[0], messages
+
+
+# The partitioned couplings (coupling/partitioned.py), as housing settings.
+COUPLINGS = ["fixed-point", "aitken"]
+
+
+def with_coupling(scene, coupling, **housing):
+    return dataclasses.replace(scene, housing=dataclasses.replace(
+        scene.housing, coupling=coupling, **housing))
+
+
+def fem_grinder_modes():
+    from housing.modes_file import read_modes
+
+    return read_modes(ROOT / "tests" / "data" / "grinder_modes_h6mm.h5")
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("coupling, residual", [("aitken", True), ("fixed-point", False)])
+def test_coupled_grinder_partitioned_on_its_fem_housing_modes_matches_python(coupling,
+                                                                             residual, engine):
+    """The grinder on its own housing modes (as the condensed test above: 30 modes, the
+    motor reaction), 30 ms through impacts on both flanks, with the rotor and the housing
+    exchanging seat motion and bearing forces each step (PartitionedStepper): Aitken's
+    exchange with the residual flexibility's massless seat DOFs, the plain one without
+    them (with them it diverges at any dt: the test below). The same exchanges per step
+    (the mean and the most, to the last digit in both modes), the same signals within
+    1e-9 of their peaks; native-exact bit for bit."""
+    scene = with_coupling(short(load_scene("grinder"), 0.03), coupling,
+                          residual_flexibility=residual)
+    modes = fem_grinder_modes()
+    (py, ps), (nat, ns) = both(scene, modes, engine)
+    assert_same_run(py, ps, nat, ns)
+    for key in ("coupling", "mean_interface_iterations_per_step",
+                "max_interface_iterations_per_step"):
+        assert nat.meta.get(key, ns.extra.get(key)) == ps.extra[key], key
+    assert ps.extra["coupling"] == coupling and ps.extra["mean_interface_iterations_per_step"] > 1
+    state = py.signals["bevel_contact_state"]
+    assert np.any(state > 0) and np.any(state < 0)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("halvings", [0, 2])
+def test_a_diverging_exchange_stops_with_the_same_message(halvings, engine):
+    """The coupled grinder on its FEM housing modes with the residual flexibility: its
+    seats' static-correction DOFs are massless, so the plain exchange's factor does not
+    shrink with dt and the exchange diverges at the first step (about x130 per exchange).
+    With or without halvings, both engines stop at the same step with the same message,
+    word for word (the interface, the residual's growth per exchange, the cures), and the
+    same partial results."""
+    modes = fem_grinder_modes()
+    scene = with_coupling(short(load_scene("grinder"), 0.002, max_halvings=halvings),
+                          "fixed-point")
+    msg_py, py, ps = _failing(scene, modes)
+    msg_nat, nat, ns = _failing(scene, modes, engine=engine)
+    assert msg_nat == msg_py
+    for words in ("interface did not converge", "diverges", "'aitken' or 'condensed'"):
+        assert words in msg_py, msg_py
+    assert ("halving is off" in msg_py) == (halvings == 0)
+    assert_same_run(py, ps, nat, ns)
 
 
 def test_prepare_refuses_an_unknown_motor_law():
@@ -443,9 +512,14 @@ def test_gears_bench_quick_writes_the_figures(tmp_path):
     assert report["linear_rotor"]["dof"] == 54
     table = (tmp_path / "bench.md").read_text()
     assert "| linear rotor, 54 DOF" in table and "Cost per step" in table
-    # Every scheme on the same start-up, natively, with its located events per step.
+    # Every scheme on the same start-up, natively, with its located events per step, and
+    # each partitioned exchange with its exchanges per step (or where it stopped, and why).
     runs = report["schemes"]["runs"]
-    assert set(runs) == {"newmark", "newmark-events", "generalized-alpha", "bathe"}
-    assert all(r["engine"] == "native" and r["steps"] > 0 for r in runs.values())
+    assert set(runs) == {"newmark", "newmark-events", "generalized-alpha", "bathe",
+                         "newmark/fixed-point", "newmark/aitken"}
+    assert all(r["engine"] == "native" for r in runs.values())
+    assert all(r["steps"] > 0 for r in runs.values() if r["status"] == "ok")
     assert runs["newmark"]["events_per_step"] == 0 < runs["newmark-events"]["events_per_step"]
-    assert "| newmark-events |" in table
+    assert "| newmark-events |" in table and "| newmark/aitken |" in table
+    for name in ("newmark/fixed-point", "newmark/aitken"):
+        assert runs[name]["status"] == "failed" or runs[name]["exchanges_per_step"] > 1, name

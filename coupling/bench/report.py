@@ -76,14 +76,24 @@ def markdown(r: dict) -> str:
                      f"{row['err_peak_force_rel']:.2e} | {row['wall_s']:.2f} |")
     if "schemes" in r:
         sch = r["schemes"]
-        lines += ["", f"Every scheme on the same start-up ({sch['t_end_s']:g} s at dt = "
-                  f"{sch['dt_s']:g} s, native engine):", "",
-                  "| scheme | wall [s] | us/step | cost / newmark (target) | iterations/step | "
-                  "located events/step |", "|---|---|---|---|---|---|"]
+        lines += ["", f"Every scheme and every coupling strategy on the same start-up "
+                  f"({sch['t_end_s']:g} s at dt = {sch['dt_s']:g} s, native engine; the "
+                  "schemes with the condensed housing, the exchanges with newmark):", "",
+                  "| scheme / coupling | wall [s] | us/step | cost / newmark (target) | "
+                  "iterations/step | located events/step | exchanges/step |",
+                  "|---|---|---|---|---|---|---|"]
         for name, row in sch["runs"].items():
+            if row.get("status", "ok") != "ok":
+                lines.append(f"| {name} | stopped at t = {row['t_stop_s']:.3g} s | | | | | "
+                             f"{row['message'].split(': ', 2)[-1]} |")
+                continue
+            target = row["target_cost_vs_newmark"]
+            exchanges = row.get("exchanges_per_step")
             lines.append(f"| {name} | {row['wall_s']:.2f} | {row['us_per_step']:.2f} | "
-                         f"{row['cost_vs_newmark']:.2f} (<= {row['target_cost_vs_newmark']:g})"
-                         f" | {row['iterations_per_step']:.2f} | {row['events_per_step']:.4f} |")
+                         f"{row['cost_vs_newmark']:.2f}"
+                         + (f" (<= {target:g})" if target is not None else "") +
+                         f" | {row['iterations_per_step']:.2f} | {row['events_per_step']:.4f} | "
+                         + (f"{exchanges:.2f}" if exchanges else "-") + " |")
     sc = r["scaling"]
     lines += ["", f"Cost per step against the model's size ({sc['window_s'] * 1e3:g} ms from "
               f"rest at dt = {sc['dt_s']:g} s):", "",

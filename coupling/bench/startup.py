@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from coupling.bench.common import _short, synthetic_housing
+from coupling.errors import GearsRunError
 
 
 # ------------------------------------------------------------- 3: the 2 s start-up
@@ -31,10 +32,18 @@ def _child(spec: dict) -> dict:
     if spec.get("scheme"):
         scene = dataclasses.replace(scene, solver=dataclasses.replace(
             scene.solver, scheme=spec["scheme"]))
+    if spec.get("coupling"):
+        scene = dataclasses.replace(scene, housing=dataclasses.replace(
+            scene.housing, coupling=spec["coupling"]))
     modes = read_modes(spec["modes"]) if spec["modes"] else \
         synthetic_housing(scene, spec["n_modes"])
     w0 = time.perf_counter()
-    result, stats = simulate(scene, modes=modes, engine=spec["engine"], say=lambda m: None)
+    try:
+        result, stats = simulate(scene, modes=modes, engine=spec["engine"], say=lambda m: None)
+    except GearsRunError as exc:          # a strategy that cannot run it: reported as such
+        result, stats = exc.partial
+        return {"status": "failed", "message": str(exc), "t_stop_s": stats.t_end,
+                "engine": result.meta["engine"], "wall_s": time.perf_counter() - w0}
     wall = time.perf_counter() - w0
     held = sum(a.nbytes for a in result.signals.values()) + \
         sum(a.nbytes for a in result.states.values())
@@ -43,7 +52,9 @@ def _child(spec: dict) -> dict:
             "energy_residual": stats.energy_residual, "engine": result.meta["engine"],
             "peak_impact_force_N": float(np.max(np.abs(result.signals["bevel_impact_force_N"]))),
             "events_per_step": stats.extra.get("events", 0) / max(stats.steps, 1),
-            "scheme": scene.solver.scheme, "maxrss_MB": _peak_rss_MB(),
+            "scheme": scene.solver.scheme, "coupling": scene.housing.coupling,
+            "exchanges_per_step": stats.extra.get("mean_interface_iterations_per_step"),
+            "status": "ok", "maxrss_MB": _peak_rss_MB(),
             "recorded_MB": held / 2 ** 20, "n_dof": len(result.layout.get("dof_names", []))}
 
 
@@ -95,30 +106,47 @@ SCHEME_TARGETS = {"newmark": 1.0, "newmark-events": 3.0, "generalized-alpha": 1.
                   "bathe": 2.5}
 
 
+#: The partitioned exchanges (housing.coupling, with newmark), and issue 19's cost target
+#: against the condensed newmark (None: none asked).
+COUPLING_TARGETS = {"fixed-point": None, "aitken": 4.0}
+
+
 def every_scheme(modes_file, dt: float, t_end: float, repeats: int, n_modes: int,
                  say) -> dict:
-    """Each scheme's start-up on the native engine (median of ``repeats`` child runs):
-    wall time [s], cost per step [us], iterations and located events per step, and the
-    cost against native newmark at the same dt."""
+    """Each scheme's start-up (condensed coupling) and each partitioned exchange's (with
+    newmark) on the native engine, median of ``repeats`` child runs: wall time [s], cost
+    per step [us], iterations, located events and exchanges per step, and the cost against
+    native newmark at the same dt. A run that stops (an exchange that diverges) is kept
+    with its message."""
+    variants = [(scheme, {"scheme": scheme}, target) for scheme, target in
+                SCHEME_TARGETS.items()]
+    variants += [(f"newmark/{c}", {"coupling": c}, target) for c, target in
+                 COUPLING_TARGETS.items()]
     out = {}
-    for scheme in SCHEME_TARGETS:
+    for name, extra, target in variants:
         spec = {"engine": "native", "dt": dt, "t_end": t_end, "modes": modes_file,
-                "n_modes": n_modes, "scheme": scheme}
+                "n_modes": n_modes, **extra}
         runs = sorted((_in_child(spec) for _ in range(max(1, repeats))),
                       key=lambda r: r["wall_s"])
         med = runs[len(runs) // 2]
         if med["engine"] != "native":
-            raise RuntimeError(f"gears bench: scheme {scheme} did not run natively")
-        med["us_per_step"] = 1e6 * med["loop_s"] / med["steps"]
-        out[scheme] = med
+            raise RuntimeError(f"gears bench: {name} did not run natively")
+        med["target_cost_vs_newmark"] = target
+        if med["status"] == "ok":
+            med["us_per_step"] = 1e6 * med["loop_s"] / med["steps"]
+        out[name] = med
     base = out["newmark"]["us_per_step"]
-    for scheme, med in out.items():
+    for name, med in out.items():
+        if med["status"] != "ok":
+            say(f"    {name:20s} stopped at t = {med['t_stop_s']:.6g} s: {med['message']}")
+            continue
         med["cost_vs_newmark"] = med["us_per_step"] / base
-        med["target_cost_vs_newmark"] = SCHEME_TARGETS[scheme]
-        say(f"    {scheme:18s} {med['wall_s']:6.2f} s in all, {med['us_per_step']:7.2f} "
+        exchanges = med.get("exchanges_per_step")
+        say(f"    {name:20s} {med['wall_s']:6.2f} s in all, {med['us_per_step']:7.2f} "
             f"us/step ({med['cost_vs_newmark']:.2f}x newmark), "
-            f"{med['iterations_per_step']:.2f} iterations and {med['events_per_step']:.4f} "
-            "located events per step")
+            f"{med['iterations_per_step']:.2f} iterations, {med['events_per_step']:.4f} "
+            "located events" + (f", {exchanges:.2f} exchanges" if exchanges else "") +
+            " per step")
     return out
 
 

@@ -392,11 +392,10 @@ def nbytes(n: float) -> str:
 
 def likely_engine(scene) -> str:
     """The engine `gears run` takes by default for ``scene``: 'native' when the kernel is
-    built and runs the scheme and the coupling (rotor/native), else 'python'. An element
+    built and runs the scheme (rotor/native: every coupling), else 'python'. An element
     the kernel lacks also falls back to Python; the run itself knows for sure."""
     from rotor import native
     from rotor.native.library import SCHEME_CODES
 
-    h = scene.housing
-    runs = scene.solver.scheme in SCHEME_CODES and (h is None or h.coupling == "condensed")
+    runs = scene.solver.scheme in SCHEME_CODES
     return "native" if runs and native.available()[0] else "python"

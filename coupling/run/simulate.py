@@ -113,8 +113,9 @@ def simulate(scene: Scene, progress: Optional[Callable] = None, t_end: Optional[
 
     A scene with [housing] runs coupled to its modal housing: ``modes`` (ModesData) if
     given, else the modes file cached in ``cache_dir`` (default ``results/<scene>``),
-    regenerated when missing or stale. The coupling is the condensed (monolithic) one:
-    the modal coordinates are DOFs of the same Newmark system as the rotor.
+    regenerated when missing or stale. The coupling is the scene's housing.coupling: the
+    condensed (monolithic) one, where the modal coordinates are DOFs of the same Newmark
+    system as the rotor, or an exchange (fixed-point, aitken; coupling/partitioned.py).
     """
     modes_file = None
     if scene.housing is not None:
@@ -177,10 +178,13 @@ def native_plan(scene: Scene, model, dt: float, say: Callable[[str], None] = tel
 
     sv, h = scene.solver, scene.housing
     try:
+        interface = {} if h is None else dict(
+            interface_rtol=h.interface_rtol, max_interface_iterations=h.max_interface_iterations,
+            aitken_initial=h.aitken_initial_relaxation)
         return native.prepare(model, scheme=sv.scheme, coupling=h.coupling if h else None,
                               probes=probes_of(scene, model), rtol=sv.rtol,
                               max_iterations=sv.max_iterations, dt=dt, exact=exact,
-                              rho_inf=sv.rho_inf)
+                              rho_inf=sv.rho_inf, **interface)
     except native.NativeUnsupported as exc:
         say(f"engine python: {exc}")
         return None

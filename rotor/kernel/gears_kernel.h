@@ -20,7 +20,7 @@
 extern "C" {
 #endif
 
-#define GK_ABI_VERSION 12
+#define GK_ABI_VERSION 13
 
 /* gk_spec.scheme: the time-integration scheme (rotor.integrators.SCHEMES' names) */
 enum gk_scheme {
@@ -36,7 +36,16 @@ enum gk_substep {
   GK_SUBSTEP_STEP = 0,               /* a one-stage scheme's step */
   GK_SUBSTEP_TRAPEZOIDAL = 1,        /* Bathe's first sub-step */
   GK_SUBSTEP_BACKWARD_EULER = 2,     /* Bathe's second sub-step */
-  GK_SUBSTEP_HELD = 3                /* newmark-events: a sub-step with the states held */
+  GK_SUBSTEP_HELD = 3,               /* newmark-events: a sub-step with the states held */
+  GK_SUBSTEP_ROTOR = 4               /* a partitioned exchange: the rotor with the seats
+                                        held */
+};
+
+/* gk_spec.coupling: the rotor-housing exchange (coupling/partitioned.py) */
+enum gk_coupling {
+  GK_COUPLING_NONE = 0,              /* condensed, or no housing: one system */
+  GK_COUPLING_FIXED_POINT = 1,       /* Dirichlet-Neumann exchange, relaxation 1 */
+  GK_COUPLING_AITKEN = 2             /* the same with Aitken's dynamic relaxation */
 };
 
 /* The library's exported functions (everything else in it is internal). */
@@ -135,6 +144,21 @@ typedef struct gk_spec {
   const double *dense_m, *dense_c, *dense_k;      /* n x n, row-major */
   const double *dense_am, *dense_ac, *dense_ak;   /* their absolute values */
   const double *dense_rows;                       /* n_rows x n: every sparse row, whole */
+
+  /* partitioned coupling (gk_coupling; PartitionedStepper): Newmark (beta, gamma) on the
+   * rotor's rows 0..n_rotor-1 with the housing's rows n_rotor..n-1 held, and the housing's
+   * own linear Newmark step, exchanged until the seat motion converges */
+  int32_t coupling;
+  int32_t n_rotor;               /* the housing's first DOF (layout.extra0) */
+  int32_t n_seat_rows;           /* rows of S */
+  int32_t max_interface_iterations;
+  double interface_rtol, aitken_initial;
+  /* row-major: the housing's own M, C, K (n_h x n_h, n_h = n - n_rotor); what the rotor's
+   * bearings put on the housing's rows of K and C (n_h x n); the seats' rows S
+   * (n_seat_rows x n_h) */
+  const double *hb_m, *hb_c, *hb_k;
+  const double *h_kx, *h_cx;
+  const double *seat_s;
 } gk_spec;
 
 typedef struct gk_status {
@@ -151,7 +175,7 @@ typedef struct gk_status {
   int32_t fail_kind;
   int32_t why_kind;              /* 1 non-finite unbalanced force, 2 no convergence, 3 a
                                     non-finite Newton iterate, 4 no regime at a switching
-                                    surface */
+                                    surface, 5 the rotor-housing interface did not converge */
   int32_t fail_depth;
   int32_t dense_fallbacks;       /* factorizations of solver 1 that fell back to dense */
   int32_t why_substep;           /* gk_substep: where the innermost failure was */
@@ -168,6 +192,12 @@ typedef struct gk_status {
    * interior sign changes the held sub-step did not confirm, pieces redone as plain steps */
   int64_t events, event_location_substeps, event_max_per_step, event_limit_reached,
       event_min_substep_clamps, event_unconfirmed, event_plain_pieces;
+  /* partitioned coupling: exchanges over the accepted (sub-)steps, those steps, the most
+   * in one; why_kind 5: the exchanges made and the seat-motion residual's first and last
+   * sizes [m] */
+  int64_t interface_exchanges, interface_steps;
+  int32_t interface_max, why_exchanges;
+  double why_first_m, why_last_m;
 } gk_status;
 
 GK_API int32_t gk_abi_version(void);

@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "events.h"
+#include "partitioned.h"
 
 namespace gk {
 
@@ -88,6 +89,9 @@ bool Run::step(State &next) {
     st.why_load = f.why_load;
     st.why_hi = f.why_hi;
     st.why_substep = f.sub;
+    st.why_exchanges = f.exchanges;
+    st.why_first_m = f.first;
+    st.why_last_m = f.last;
     return false;
   }
   next.t = t1;
@@ -131,6 +135,12 @@ void Run::publish() {
   st.energy_scale_J = std::max(audit_.W_in, audit_.E_max);
   st.factorizations = solver_.factorizations;
   st.dense_fallbacks = solver_.dense_fallbacks;
+  if (const Partitioned *p = stepper_.partitioned()) {
+    st.factorizations += p->housing_factorizations;     // PartitionedStepper.factorizations
+    st.interface_exchanges = p->interface_exchanges;
+    st.interface_steps = p->steps_taken;
+    st.interface_max = p->max_exchanges;
+  }
   if (const EventStats *ev = stepper_.event_stats()) {
     st.events = ev->events;
     st.event_location_substeps = ev->location_substeps;

@@ -15,6 +15,7 @@ void LinearSolver::build(const Model &model, const gk_spec &sp) {
   model_ = &model;
   sp_ = &sp;
   n_ = model.n;
+  n_rotor_ = sp.coupling != GK_COUPLING_NONE ? sp.n_rotor : model.n;
   use_woodbury_ = sp.solver == 1 && !sp.exact;
   if (use_woodbury_) {
     B_.n = n_; B_.ptr = sp.b_ptr; B_.col = sp.b_col;
@@ -57,6 +58,7 @@ const Factor &LinearSolver::factor(FactorTag tag, double dt, const Coefficients 
       cache.contexts.clear();
     }
     auto f = std::make_unique<Factor>();
+    f->rows = rows_of(tag);
     bool done = false;
     if (use_woodbury_) {
       done = woodbury_factor(*f, cache, dt, co, bits);
@@ -96,14 +98,26 @@ void LinearSolver::dense_factor(Factor &f, const Coefficients &co,
       for (int32_t q = 0; q < s.w.n; ++q)
         A[s.u.idx[p] + (size_t)s.w.idx[q] * n] += a * (s.u.val[p] * s.w.val[q]);
   }
-  f.ipiv.assign(n, 0);
-  int info = 0, nn = n;
+  int nn = n;
+  if (f.rows < n) {      // K_eff[R, R], R the leading rows: numpy's K_eff[np.ix_(R, R)]
+    nn = f.rows;
+    Vec sub((size_t)nn * nn);
+    for (int j = 0; j < nn; ++j)
+      std::copy(A + (size_t)j * n, A + (size_t)j * n + nn, sub.begin() + (size_t)j * nn);
+    f.lu.swap(sub);
+    A = f.lu.data();
+  }
+  f.ipiv.assign(nn, 0);
+  int info = 0;
   dgetrf_(&nn, &nn, A, &nn, f.ipiv.data(), &info);
   // A singular K_eff (info > 0) still gives factors, as scipy's lu_factor does (it only
   // warns); the solve then yields non-finite corrections and the step fails.
 }
 
-DtContext *LinearSolver::context(Cache &cache, double dt, const Coefficients &co) {
+// The base of dt, and A^-1 u_j of each candidate term; for a factor of K_eff[R, R]
+// (rows < n) with u_j's entries on R only, so that Woodbury adds u_R w_R^T (the solve's
+// x has no entries off R: w . x is w_R . x_R).
+DtContext *LinearSolver::context(Cache &cache, double dt, const Coefficients &co, int rows) {
   for (auto &c : cache.contexts)
     if (c->dt == dt) return c.get();
   const gk_spec &sp = *sp_;
@@ -121,7 +135,8 @@ DtContext *LinearSolver::context(Cache &cache, double dt, const Coefficients &co
     c->Z.assign(r, Vec(n, 0.0));
     for (size_t j = 0; j < r; ++j) {
       const Row &u = slots[j].u;
-      for (int32_t p = 0; p < u.n; ++p) c->Z[j][u.idx[p]] += u.val[p];
+      for (int32_t p = 0; p < u.n; ++p)
+        if (u.idx[p] < rows) c->Z[j][u.idx[p]] += u.val[p];
       c->solve(c->Z[j].data());
     }
     c->G.assign(r * r, 0.0);
@@ -134,7 +149,7 @@ DtContext *LinearSolver::context(Cache &cache, double dt, const Coefficients &co
 
 bool LinearSolver::woodbury_factor(Factor &f, Cache &cache, double dt, const Coefficients &co,
                                    const std::vector<uint8_t> &bits) {
-  DtContext *c = context(cache, dt, co);
+  DtContext *c = context(cache, dt, co, f.rows);
   if (!c->ok) return false;
   const std::vector<Slot> &slots = model_->slots;
   const int n = n_;
@@ -183,10 +198,14 @@ bool LinearSolver::verify(const Factor &f, const Coefficients &co,
   const Model &m = *model_;
   const int n = n_;
   const double cK = co.cK, cC = co.cC, cM = co.cM;
-  Vec b(n), x(n), y(n, 0.0), ya(n, 0.0);
-  for (int i = 0; i < n; ++i) b[i] = std::sin(1.0 + 0.7 * i) + 0.1;
+  // K_eff[R, R] (rows < n): the test vector on R, its solution must have nothing off R
+  const int nr = f.rows;
+  Vec b(n, 0.0), x(n), y(n, 0.0), ya(n, 0.0);
+  for (int i = 0; i < nr; ++i) b[i] = std::sin(1.0 + 0.7 * i) + 0.1;
   x = b;
-  solve(f, x.data());
+  solve_rows(f, x.data());
+  for (int i = nr; i < n; ++i)
+    if (x[i] != 0.0) return false;     // the base couples R to the other rows
   for (int i = 0; i < n; ++i) {
     for (int32_t p = m.CK.ptr[i]; p < m.CK.ptr[i + 1]; ++p) {
       double a = cK * sp.k_val[p] + cC * sp.c_val[p];
@@ -209,7 +228,7 @@ bool LinearSolver::verify(const Factor &f, const Coefficients &co,
     }
   }
   double worst = 0.0, big = 0.0;
-  for (int i = 0; i < n; ++i) {
+  for (int i = 0; i < nr; ++i) {
     if (!std::isfinite(y[i])) return false;
     worst = std::max(worst, std::fabs(y[i] - b[i]));
     big = std::max(big, ya[i]);
@@ -218,9 +237,15 @@ bool LinearSolver::verify(const Factor &f, const Coefficients &co,
 }
 
 void LinearSolver::solve(const Factor &f, double *x) const {
+  for (int i = f.rows; i < n_; ++i) x[i] = 0.0;
+  solve_rows(f, x);
+}
+
+// x = K_eff^-1 x, or x[R] = K_eff[R, R]^-1 x[R] with x zero off R already.
+void LinearSolver::solve_rows(const Factor &f, double *x) const {
   const int n = n_;
   if (f.dense) {
-    int info = 0, nn = n, one = 1;
+    int info = 0, nn = f.rows, one = 1;
     dgetrs_("N", &nn, &one, f.lu.data(), &nn, f.ipiv.data(), x, &nn, &info, 1);
     return;
   }

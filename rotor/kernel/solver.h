@@ -33,8 +33,10 @@ struct Coefficients {
 
 // Which K_eff family a (sub-)step factors (newton.py Equations.tag): each keeps its own
 // factors and is cleared on its own, as the Python core's per-tag caches; Bathe's two
-// sub-steps have two K_eff for one step length.
-enum FactorTag { TAG_NEWMARK = 0, TAG_ALPHA = 1, TAG_BDF = 2, N_TAGS = 3 };
+// sub-steps have two K_eff for one step length. TAG_ROTOR is Newmark's K_eff on the rotor's
+// rows and columns only (a partitioned exchange's rotor step, the housing's rows held:
+// Equations.rows, K_eff[R, R]).
+enum FactorTag { TAG_NEWMARK = 0, TAG_ALPHA = 1, TAG_BDF = 2, TAG_ROTOR = 3, N_TAGS = 4 };
 
 // Solver 1, per dt: the base factorization and A^-1 u of every candidate rank-one column.
 struct DtContext {
@@ -54,9 +56,10 @@ struct DtContext {
   Vec G;                     // w_i . Z_j, r x r row-major
 };
 
-// One factorization of K_eff.
+// One factorization of K_eff, or of its leading block K_eff[R, R] (rows < n: TAG_ROTOR).
 struct Factor {
   bool dense = true;
+  int rows = 0;              // the rows (and columns) it solves for: 0..rows-1
   // dense
   Vec lu;                    // column-major n x n
   std::vector<int> ipiv;
@@ -74,8 +77,10 @@ class LinearSolver {
   // coefficients `co`, in the discrete state `bits` (from the cache, or made and cached).
   const Factor &factor(FactorTag tag, double dt, const Coefficients &co,
                        const std::vector<uint8_t> &bits);
-  // x = K_eff^-1 x
+  // x = K_eff^-1 x; a factor of K_eff[R, R] solves x[R] = K_eff[R, R]^-1 x[R] and sets the
+  // other rows to 0 (NewtonCore._correct with Equations.rows).
   void solve(const Factor &f, double *x) const;
+  void solve_rows(const Factor &f, double *x) const;
   // Forget the factorization of (tag, dt, bits), if cached (NewtonCore.solve with
   // keep_factor False: a one-off step length's factors are not kept), and solver 1's base
   // of that dt once no factor uses it.
@@ -86,6 +91,7 @@ class LinearSolver {
 
  private:
   void dense_factor(Factor &f, const Coefficients &co, const std::vector<uint8_t> &bits);
+  int rows_of(FactorTag tag) const { return tag == TAG_ROTOR ? n_rotor_ : n_; }
   // One tag's factors and solver-1 bases, cleared together when it holds more than
   // cache_limit factors.
   struct Cache {
@@ -93,7 +99,7 @@ class LinearSolver {
     std::vector<std::unique_ptr<DtContext>> contexts;
   };
   static std::string key_of(double dt, const std::vector<uint8_t> &bits);
-  DtContext *context(Cache &cache, double dt, const Coefficients &co);
+  DtContext *context(Cache &cache, double dt, const Coefficients &co, int rows);
   bool woodbury_factor(Factor &f, Cache &cache, double dt, const Coefficients &co,
                        const std::vector<uint8_t> &bits);
   bool verify(const Factor &f, const Coefficients &co, const std::vector<uint8_t> &bits) const;
@@ -101,6 +107,7 @@ class LinearSolver {
   const Model *model_ = nullptr;
   const gk_spec *sp_ = nullptr;
   int n_ = 0;
+  int n_rotor_ = 0;                 // TAG_ROTOR's rows (gk_spec.n_rotor; n without exchange)
   bool use_woodbury_ = false;
   Csr B_;                           // solver 1's base pattern
   Envelope base_pattern_;

@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "events.h"
+#include "partitioned.h"
 
 namespace gk {
 
@@ -201,6 +202,7 @@ int Newton::newton(const Scheme &scheme, const State &s0, double dt, State &s1, 
   scheme_ = &scheme;
   s0_ = &s0;
   dt_ = dt;
+  rows_ = scheme.solved_rows() < 0 ? n_ : scheme.solved_rows();
   // the residual's terms: the iterate's own, or weighed with the old state's (a balance)
   balance_ = scheme.balance();
   const double *own[5] = {fc_.data(), fn_.data(), Ma_.data(), Cv_.data(), Kq_.data()};
@@ -477,6 +479,7 @@ bool Newton::residual(double t1, bool have_corr) {
     const double Ma = tM[i], Cv = tC[i], Kq = tK[i];
     double ri = tc[i] + tn[i] - Ma - Cv - Kq;
     if (!std::isfinite(ri)) finite = false;
+    if (i >= rows_) ri = 0.0;     // a held row is not this solve's (NewtonCore: r[held] = 0)
     r_[i] = ri;
     double sc = std::max(std::max(std::max(std::fabs(tc[i]), std::fabs(tn[i])),
                                   std::max(std::fabs(Ma), std::fabs(Cv))), std::fabs(Kq));
@@ -588,6 +591,13 @@ void Stepper::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
   }
   newton_.build(model, solver, sp);
   events_.reset();
+  partitioned_.reset();
+  if (sp.coupling != GK_COUPLING_NONE) {
+    // PartitionedStepper: Newmark (its beta, gamma) whatever the scene's scheme
+    if (scheme_ != GK_SCHEME_NEWMARK) throw Refusal("a partitioned coupling runs newmark");
+    partitioned_ = std::make_unique<Partitioned>();
+    partitioned_->build(model, newton_, newmark_, sp);
+  }
   if (scheme_ == GK_SCHEME_NEWMARK_EVENTS) {
     events_ = std::make_unique<EventNewmark>();
     events_->build(model, newton_, newmark_, sp);
@@ -599,6 +609,11 @@ void Stepper::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
 
 int Stepper::step(const State &s, double dt, State &out, int &iters) {
   sub_ = GK_SUBSTEP_STEP;
+  if (partitioned_) {
+    const int r = partitioned_->step(s, dt, out, iters);
+    sub_ = partitioned_->sub;
+    return r;
+  }
   if (scheme_ == GK_SCHEME_NEWMARK) return newton_.solve(newmark_, s, dt, out, iters);
   if (scheme_ == GK_SCHEME_NEWMARK_EVENTS) {
     const int r = events_->step(s, dt, out, iters);
@@ -638,7 +653,7 @@ bool Stepper::advance(const State &s, double dt, int halvings_left, int depth, S
     if (events_) {
       booked = true;
       work += events_->step_work;
-    } else if (newton_.switched) {
+    } else if (newton_.switched && !partitioned_) {   // (the exchange restarts nothing)
       booked = true;
       work += newton_.switch_work;
     } else {
@@ -656,6 +671,14 @@ bool Stepper::advance(const State &s, double dt, int halvings_left, int depth, S
     failure.why_load = newton_.why_load;
     failure.why_hi = newton_.why_hi;
     failure.sub = sub_;
+    if (partitioned_ && partitioned_->failed_interface) {
+      failure.why_kind = Newton::INTERFACE;
+      failure.why_t1 = s.t + dt;
+      failure.why_dt = dt;
+      failure.exchanges = partitioned_->exchanges;
+      failure.first = partitioned_->first;
+      failure.last = partitioned_->last;
+    }
     return false;
   }
   ++halvings;

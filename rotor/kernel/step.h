@@ -59,6 +59,9 @@ class Scheme {
                      const Sizes &out) const = 0;
   // The old state's share of the residual, or null (the terms are the iterate's own).
   virtual const Balance *balance() const { return nullptr; }
+  // The rows solved for, 0..rows-1, the others held at the predicted increment
+  // (Equations.rows), or -1 for all of them.
+  virtual int solved_rows() const { return -1; }
 };
 
 // Newmark's method in the increment (NewmarkStepper.kinematics, .predict, ._roundoff):
@@ -70,6 +73,8 @@ class Scheme {
 class Newmark final : public Scheme {
  public:
   Newmark(double beta = 0.25, double gamma = 0.5) : beta_(beta), gamma_(gamma) {}
+  double beta() const { return beta_; }
+  double gamma() const { return gamma_; }
   FactorTag tag() const override { return TAG_NEWMARK; }
   void predict(const State &s0, double dt, double *delta) const override;
   void kinematics(const State &s0, double dt, const double *delta, double *q1, double *v1,
@@ -135,8 +140,10 @@ class BackwardEuler3 final : public Scheme {
 // discrete state) (a modified Newton: the state-dependent slopes stay out of K_eff).
 class Newton {
  public:
+  // INTERFACE: not Newton's own, a partitioned exchange's (partitioned.h)
   enum Outcome {
-    CONVERGED = 0, NON_FINITE = 1, NO_CONVERGENCE = 2, NON_FINITE_ITERATE = 3, NO_REGIME = 4
+    CONVERGED = 0, NON_FINITE = 1, NO_CONVERGENCE = 2, NON_FINITE_ITERATE = 3, NO_REGIME = 4,
+    INTERFACE = 5
   };
   void build(Model &model, LinearSolver &solver, const gk_spec &sp);
   // CONVERGED (s1 and iters set), NON_FINITE (the residual), NON_FINITE_ITERATE,
@@ -157,6 +164,13 @@ class Newton {
   // same LU of M's rows with mass, scipy's lu_factor / lu_solve).
   void consistent_acceleration(const double *fc, const double *fn, const double *Cv,
                                const double *Kq, double *a);
+  // The last iterate (Solution's delta, q1, v1, f_c, f_n): a partitioned exchange goes on
+  // from it, and its forces are the held loads' when it ended on a switching surface.
+  const Vec &delta() const { return delta_; }
+  const Vec &q1() const { return q1_; }
+  const Vec &v1() const { return v1_; }
+  const Vec &fc() const { return fc_; }
+  const Vec &fn() const { return fn_; }
   int why_kind = 0;                 // the last failure: its Outcome,
   double why_t1 = 0.0, why_dt = 0.0;   // the time it aimed at [s] and its step [s]
   double why_load = 0.0, why_hi = 0.0;  // NO_REGIME: the load needed, its bound [N]
@@ -211,6 +225,7 @@ class Newton {
   // mode the round-off level of every entry
   Vec acc_, vel_, pos_, ro_, tmp_, tmp2_;
   bool sizes_made_ = false;
+  int rows_ = 0;                    // the rows solved for (Scheme::solved_rows)
   const Scheme *scheme_ = nullptr;  // the (sub-)step being solved: its s0 and dt
   const State *s0_ = nullptr;
   double dt_ = 0.0;
@@ -225,10 +240,14 @@ struct StepFailure {
   double why_t1 = 0.0, why_dt = 0.0;
   double why_load = 0.0, why_hi = 0.0;   // NO_REGIME: the load needed and its bound [N]
   int sub = 0;                       // GK_SUBSTEP_*: which of the scheme's sub-steps
+  // INTERFACE: the exchanges made, the seat-motion residual's first and last sizes [m]
+  int exchanges = 0;
+  double first = 0.0, last = 0.0;
 };
 
 struct EventStats;
 class EventNewmark;
+class Partitioned;
 
 // One nominal step, or two half steps (recursively) when it fails (integrate's _advance),
 // each step the scheme's (gk_spec.scheme).
@@ -248,6 +267,8 @@ class Stepper {
   double work = 0.0;
   // newmark-events' statistics over the run (EventNewmarkStepper.stats), or null
   const EventStats *event_stats() const;
+  // the partitioned exchange (gk_spec.coupling), or null
+  const Partitioned *partitioned() const { return partitioned_.get(); }
 
  private:
   // One step of the scheme from s over dt into out (NewmarkStepper.step,
@@ -260,6 +281,7 @@ class Stepper {
   GeneralizedAlpha alpha_;
   BackwardEuler3 bdf_;
   std::unique_ptr<EventNewmark> events_;   // newmark-events (events.h), on newmark_
+  std::unique_ptr<Partitioned> partitioned_;   // the exchange (partitioned.h), on newmark_
   State half_;                       // Bathe's state at the half step
   int sub_ = 0;                      // GK_SUBSTEP_* of the last step's failure
   Newton newton_;

@@ -4,7 +4,7 @@ runs the whole time loop with no Python call per step.
 
 The kernel is a transcription of the Python reference (rotor/integrators/base.py
 ``integrate``, the Newton core of newton.py and the steppers of newmark.py,
-generalized_alpha.py and bathe.py, the force laws of rotor/elements.py,
+generalized_alpha.py and bathe.py and coupling/partitioned.py's exchange, the force laws of rotor/elements.py,
 rotor/gear.py and the housing's motor reaction, the Recorder of coupling/run/results.py, with the sampling rule of rotor/sampling.py); the
 Python engine stays the reference and the two agree to round-off.
 
@@ -17,8 +17,12 @@ the element or scheme, so that the caller falls back to Python and says why):
   scene's rho_inf) and ``bathe`` (the trapezoidal half step, then three-point backward
   Euler), with the rtol / max_iterations / max_halvings of the scene, the energy audit, the
   halving and the hold on a switching surface as in Python, and the condensed housing (its
-  modal coordinates are just more linear DOFs of M, C, K); not the partitioned couplings
-  ``fixed-point`` and ``aitken``;
+  modal coordinates are just more linear DOFs of M, C, K);
+- the partitioned couplings ``fixed-point`` and ``aitken`` (coupling/partitioned.py
+  PartitionedStepper, rotor/kernel/partitioned.h): the rotor's Newmark step by the same
+  Newton routine on the rotor's rows (a factor of K_eff[R, R]), the housing's own linear
+  step, the seat-motion exchange with its Aitken relaxation and its divergence message,
+  the exchanges per step in the run's extra;
 - nonlinear elements: gear impact (pitch errors none / paper / sinusoid / table, the
   no-pull clamp), bilinear axial bearings, quadratic losses, the motor (linear or table
   law, pulsation, switch-on time), the motor's reaction on the housing, disk unbalance,

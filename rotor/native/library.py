@@ -12,11 +12,14 @@ ROOT = Path(__file__).resolve().parents[2]
 SOURCES = tuple(f"rotor/kernel/{f}" for f in (
     "abi.cpp", "elements.cpp", "elements.h", "events.cpp", "events.h", "gears_kernel.h",
     "gk_records.h", "linalg.cpp", "linalg.h", "model.cpp", "model.h", "numeric.h",
-    "recorder.cpp", "recorder.h", "run.cpp", "run.h", "solver.cpp", "solver.h", "step.cpp",
-    "step.h"))
-ABI_VERSION = 12           # GK_ABI_VERSION of gears_kernel.h
+    "partitioned.cpp", "partitioned.h", "recorder.cpp", "recorder.h", "run.cpp", "run.h",
+    "solver.cpp", "solver.h", "step.cpp", "step.h"))
+ABI_VERSION = 13           # GK_ABI_VERSION of gears_kernel.h
 # enum gk_scheme of gears_kernel.h: the schemes the kernel runs, by their SCHEMES names
 SCHEME_CODES = {"newmark": 0, "generalized-alpha": 1, "bathe": 2, "newmark-events": 3}
+# enum gk_coupling: the partitioned exchanges (coupling/partitioned.py RELAXATIONS); the
+# condensed coupling is one system (code 0)
+COUPLING_CODES = {"fixed-point": 1, "aitken": 2}
 # gk_status's newmark-events statistics: its fields are named as EventNewmarkStepper.stats'
 # keys (the run statistics' extra, summary.json), in that order
 EVENT_STATS = ("events", "event_location_substeps", "event_max_per_step",
@@ -79,7 +82,13 @@ class GkSpec(ctypes.Structure):
                 ("dense_m", ctypes.c_void_p), ("dense_c", ctypes.c_void_p),
                 ("dense_k", ctypes.c_void_p), ("dense_am", ctypes.c_void_p),
                 ("dense_ac", ctypes.c_void_p), ("dense_ak", ctypes.c_void_p),
-                ("dense_rows", ctypes.c_void_p)]
+                ("dense_rows", ctypes.c_void_p),
+                ("coupling", ctypes.c_int32), ("n_rotor", ctypes.c_int32),
+                ("n_seat_rows", ctypes.c_int32), ("max_interface_iterations", ctypes.c_int32),
+                ("interface_rtol", ctypes.c_double), ("aitken_initial", ctypes.c_double),
+                ("hb_m", ctypes.c_void_p), ("hb_c", ctypes.c_void_p), ("hb_k", ctypes.c_void_p),
+                ("h_kx", ctypes.c_void_p), ("h_cx", ctypes.c_void_p),
+                ("seat_s", ctypes.c_void_p)]
 
 
 class GkStatus(ctypes.Structure):
@@ -104,7 +113,10 @@ class GkStatus(ctypes.Structure):
                 ("events", ctypes.c_int64), ("event_location_substeps", ctypes.c_int64),
                 ("event_max_per_step", ctypes.c_int64), ("event_limit_reached", ctypes.c_int64),
                 ("event_min_substep_clamps", ctypes.c_int64),
-                ("event_unconfirmed", ctypes.c_int64), ("event_plain_pieces", ctypes.c_int64)]
+                ("event_unconfirmed", ctypes.c_int64), ("event_plain_pieces", ctypes.c_int64),
+                ("interface_exchanges", ctypes.c_int64), ("interface_steps", ctypes.c_int64),
+                ("interface_max", ctypes.c_int32), ("why_exchanges", ctypes.c_int32),
+                ("why_first_m", ctypes.c_double), ("why_last_m", ctypes.c_double)]
 
 
 class GkFieldInfo(ctypes.Structure):

@@ -18,7 +18,8 @@ from ..elements import Bearing
 from ..integrators.events import EventNewmarkStepper
 from ..integrators.generalized_alpha import alpha_parameters
 from ..integrators.newton import dof_groups
-from .library import SCHEME_CODES, NativeUnsupported, load
+from ..partition import partition
+from .library import COUPLING_CODES, SCHEME_CODES, NativeUnsupported, load
 from .records import QUANTITIES, KernelRecords, _csr
 from .run import _run
 
@@ -43,6 +44,16 @@ class Plan:
     # newmark-events' parameters (EventNewmarkStepper's: max_events, samples, min_substep,
     # xtol)
     events: dict = field(default_factory=lambda: dict(EVENT_DEFAULTS))
+    # the partitioned exchange ('fixed-point' or 'aitken', PartitionedStepper's settings:
+    # interface_rtol, max_interface_iterations, aitken_initial), or None: one system
+    coupling: Optional[str] = None
+    interface: dict = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        """The stepper's name, as the Python engine's (its messages): 'newmark/aitken' for
+        an exchange, else the scheme's."""
+        return f"newmark/{self.coupling}" if self.coupling else self.scheme
 
     def run(self, t_end: float, dt: float, max_halvings: int = 8, sample_interval: float = 0.0,
             state_interval: float = 0.0, q0=None, v0=None, t0: float = 0.0,
@@ -61,7 +72,8 @@ EVENT_DEFAULTS = {name: p.default for name, p in
 def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, probes=(),
             rtol: float = 1e-8, max_iterations: int = 30, beta: float = 0.25,
             gamma: float = 0.5, dt: Optional[float] = None, solver: str = "auto",
-            exact: bool = False, rho_inf: float = 0.9) -> Plan:
+            exact: bool = False, rho_inf: float = 0.9, interface_rtol: float = 1e-8,
+            max_interface_iterations: int = 50, aitken_initial: float = 0.1) -> Plan:
     """Serialise ``model`` for the kernel, or raise :class:`NativeUnsupported` naming what
     the kernel does not implement. ``probes`` are the Recorder's (name, row, quantity);
     ``dt`` [s] (the nominal step) only helps choose the solver.
@@ -73,9 +85,18 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
 
     ``exact``: evaluate with numpy's own arithmetic (BLAS ddot and dgemv on dense rows and
     matrices, the dense LU per state), so that the run is bit for bit the Python engine's
-    on this machine and BLAS; slower (O(n^2) per iteration), for verification."""
+    on this machine and BLAS; slower (O(n^2) per iteration), for verification.
+
+    ``coupling``: 'fixed-point' or 'aitken' on a model with a housing block runs the
+    partitioned exchange (coupling/partitioned.py PartitionedStepper: Newmark average
+    acceleration whatever ``scheme``, with ``interface_rtol`` [-],
+    ``max_interface_iterations`` and Aitken's first factor ``aitken_initial`` [-]); None or
+    'condensed' runs one system."""
     _check_run(scheme, coupling, solver)
     rho_inf = float(rho_inf)
+    partitioned = coupling in COUPLING_CODES and model.block is not None
+    if partitioned:
+        scheme, beta, gamma = "newmark", 0.25, 0.5        # PartitionedStepper's Newmark
     if scheme == "generalized-alpha":
         _, _, gamma, beta = alpha_parameters(rho_inf)     # ValueError outside [0, 1]
     elif scheme == "bathe":
@@ -103,10 +124,20 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
                       dense_k=np.ascontiguousarray(K), dense_am=np.abs(M), dense_ac=np.abs(C),
                       dense_ak=np.abs(K), dense_rows=kernel.dense_rows())
         chosen = "exact"
+    interface = {}
+    if partitioned:
+        part = partition(model)
+        arrays.update(hb_m=part.Mb, hb_c=part.Cb, hb_k=part.Kb, h_kx=part.K_HX, h_cx=part.C_HX,
+                      seat_s=part.S)
+        interface = dict(n_rotor=part.n_rotor, n_seat_rows=part.S.shape[0],
+                         interface_rtol=float(interface_rtol),
+                         max_interface_iterations=int(max_interface_iterations),
+                         aitken_initial=float(aitken_initial))
     # The kernel reads raw pointers: every array C-contiguous (a reversed view is not).
     arrays = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
     return Plan(model, arrays, kernel.names, len(kernel.nl_at), len(kernel.sig_at), chosen,
-                n_perm, scheme, float(beta), float(gamma), rho_inf, rtol, max_iterations)
+                n_perm, scheme, float(beta), float(gamma), rho_inf, rtol, max_iterations,
+                coupling=coupling if partitioned else None, interface=interface)
 
 
 def _check_run(scheme: str, coupling: Optional[str], solver: str) -> None:
@@ -114,9 +145,9 @@ def _check_run(scheme: str, coupling: Optional[str], solver: str) -> None:
         runs = ", ".join(repr(s) for s in SCHEME_CODES)
         raise NativeUnsupported(f"scheme {scheme!r} is Python-only (the native kernel runs "
                                 f"{runs})")
-    if coupling not in (None, "condensed"):
-        raise NativeUnsupported(f"housing.coupling = {coupling!r} is Python-only (the native "
-                                "kernel runs the condensed coupling)")
+    if coupling not in (None, "condensed", *COUPLING_CODES):
+        raise NativeUnsupported(f"housing.coupling = {coupling!r} is not in the native kernel "
+                                f"(it runs 'condensed', {', '.join(map(repr, COUPLING_CODES))})")
     if solver not in ("auto", "dense", "woodbury"):
         raise ValueError(f"solver {solver!r}: expected 'auto', 'dense' or 'woodbury'")
 

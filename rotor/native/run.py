@@ -13,7 +13,8 @@ from ..integrators.base import (ENERGY_GAIN_LIMIT, IntegrationError, RunStats, i
 from .. import stop
 from ..integrators.newton import diverged, no_convergence, no_regime
 from ..sampling import max_samples, recorder_calls, step_grid
-from .library import (ABI_VERSION, EVENT_STATS, SCHEME_CODES, GkSpec, GkStatus,
+from ..partition import interface_failure
+from .library import (ABI_VERSION, COUPLING_CODES, EVENT_STATS, SCHEME_CODES, GkSpec, GkStatus,
                       NativeUnsupported, load)
 
 
@@ -36,7 +37,8 @@ _PLAN_ARRAYS = ("m_ptr", "m_col", "m_val", "ck_ptr", "ck_col", "c_val", "k_val",
                 "rs_col", "rsc_val", "rsk_val", "group", "row_ptr", "row_idx", "row_val",
                 "ipool", "dpool", "records", "nl_at", "sig_at", "b_perm", "b_ptr", "b_col",
                 "bk_val", "bc_val", "bm_val", "perm_i", "perm_d", "dense_m", "dense_c",
-                "dense_k", "dense_am", "dense_ac", "dense_ak", "dense_rows")
+                "dense_k", "dense_am", "dense_ac", "dense_ak", "dense_rows", "hb_m", "hb_c",
+                "hb_k", "h_kx", "h_cx", "seat_s")
 
 
 @dataclass
@@ -85,6 +87,7 @@ def _run(plan, t_end, dt, max_halvings, sample_interval, state_interval, q0, v0,
                   state_t_out=_ptr(out.state_t), state_q_out=_ptr(out.state_q),
                   solver=1 if plan.solver == "woodbury" else 0, n_perm=plan.n_perm,
                   cache_limit=256, exact=int(plan.solver == "exact"),
+                  coupling=COUPLING_CODES.get(plan.coupling, 0), **plan.interface,
                   **{k: _ptr(a) for k, a in init.items()})
     for name in _PLAN_ARRAYS:
         setattr(spec, name, _ptr(plan.arrays.get(name)))
@@ -148,7 +151,7 @@ def _result(plan, status: GkStatus, stats: RunStats, out: _Output):
     both attached."""
     recording, stats = _recording(plan, status, stats, out)
     if status.state == 2:
-        exc = _failure(status, plan.scheme, plan.max_iterations)
+        exc = _failure(status, plan.name, plan.max_iterations)
         stats.status, stats.message = "failed", str(exc)
         exc.stats = stats
         exc.recording = recording
@@ -167,6 +170,13 @@ def _recording(plan, status: GkStatus, stats: RunStats, out: _Output):
     if plan.scheme == "newmark-events":
         # EventNewmarkStepper.extra_stats, as integrate() merges them into the run's
         stats.extra.update({name: int(getattr(status, name)) for name in EVENT_STATS})
+    if plan.coupling:
+        # PartitionedStepper.extra_stats
+        stats.extra.update({
+            "coupling": plan.coupling,
+            "mean_interface_iterations_per_step":
+                int(status.interface_exchanges) / max(int(status.interface_steps), 1),
+            "max_interface_iterations_per_step": int(status.interface_max)})
     stats.extra["native_linear_solver"] = plan.solver
     if status.dense_fallbacks:
         stats.extra["native_dense_fallbacks"] = int(status.dense_fallbacks)
@@ -192,7 +202,9 @@ _LABELS = {("newmark", 0): "newmark: ", ("generalized-alpha", 0): "generalized-a
            ("bathe", 1): "bathe, trapezoidal sub-step: ",
            ("bathe", 2): "bathe, backward-Euler sub-step: ",
            ("newmark-events", 0): "newmark-events: ",
-           ("newmark-events", 3): "newmark-events, held states: "}
+           ("newmark-events", 3): "newmark-events, held states: ",
+           **{(f"newmark/{c}", 4): f"newmark/{c}, the rotor with the seats held: "
+              for c in COUPLING_CODES}}
 
 
 def _failure(st: GkStatus, scheme: str, max_iterations: int) -> IntegrationError:
@@ -204,6 +216,10 @@ def _failure(st: GkStatus, scheme: str, max_iterations: int) -> IntegrationError
         return non_finite_energy(st.fail_t)
     if st.fail_kind == 4:
         return unstable(st.fail_t, st.fail_E, st.fail_gain, scheme)
+    if st.why_kind == 5:
+        why = interface_failure(st.why_t1, st.why_dt, scheme.split("/", 1)[1],
+                                st.why_first_m, st.why_last_m, int(st.why_exchanges))
+        return step_failed(st.fail_t, st.fail_dt, st.fail_depth, why)
     label = _LABELS[scheme, int(st.why_substep)]
     if st.why_kind == 1:
         why = diverged(label, "non-finite unbalanced force", st.why_t1, st.why_dt)
