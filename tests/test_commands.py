@@ -360,10 +360,10 @@ def test_study_modes_reuses_the_cached_modes_and_its_reference_case_is_the_demo(
     - Four cases (12 and 20 modes, residual flexibility on and off); the 12-mode case keeps
       modes up to mode 12, 1651.2 Hz at h = 10 mm (README, "Housing modes from CAD"; 1e-4).
     - The reference (20 modes with the residual flexibility) is the demo's own model, run
-      by the Python engine in another process: its peak impact force, lateral housing
-      acceleration and front bearing force over the first 20 ms are the demo's (native
-      engine) within 1e-9 (README, "The compiled engine": the engines agree within 1e-9
-      of every signal's peak); its deviations are 0 and every other case's are
+      by the study's engine (the default, native, as the demo's) in another process: its
+      peak impact force, lateral housing acceleration and front bearing force over the
+      first 20 ms are the demo's within 1e-9 (1e-9 also holds across engines: README,
+      "The compiled engine"); its deviations are 0 and every other case's are
       (case - reference) / reference."""
     out = tmp_path / "study"
     out.mkdir()
@@ -403,8 +403,8 @@ def test_study_calibrate_scores_against_the_paper_and_reruns_the_scene(demo, tmp
       in calibration.md.
     - The case T_s = 0.8 N m, fan 7.5e-8 N m s^2 is the scene itself: its peak and steady
       impact force, housing acceleration and final speeds are the demo's over the same
-      30 ms (Python engine in a worker process against the native demo; 1e-9, README "The
-      compiled engine").
+      30 ms (the study's default engine, native, in a worker process, as the demo; 1e-9,
+      which holds across engines too: README "The compiled engine").
     - The weaker motor (T_s = 0.6 N m) drives the teeth together less hard: a lower peak
       (measured 282 against 301 N)."""
     t_end = 0.03

@@ -515,11 +515,13 @@ def test_gears_bench_quick_writes_the_figures(tmp_path):
     # Every scheme on the same start-up, natively, with its located events per step, and
     # each partitioned exchange with its exchanges per step (or where it stopped, and why).
     runs = report["schemes"]["runs"]
+    couplings = [f"newmark/{c}{v}" for c in COUPLINGS
+                 for v in ("", ", no residual flexibility")]
     assert set(runs) == {"newmark", "newmark-events", "generalized-alpha", "bathe",
-                         "newmark/fixed-point", "newmark/aitken"}
+                         *couplings}
     assert all(r["engine"] == "native" for r in runs.values())
     assert all(r["steps"] > 0 for r in runs.values() if r["status"] == "ok")
     assert runs["newmark"]["events_per_step"] == 0 < runs["newmark-events"]["events_per_step"]
     assert "| newmark-events |" in table and "| newmark/aitken |" in table
-    for name in ("newmark/fixed-point", "newmark/aitken"):
+    for name in couplings:
         assert runs[name]["status"] == "failed" or runs[name]["exchanges_per_step"] > 1, name

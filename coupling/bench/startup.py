@@ -34,7 +34,8 @@ def _child(spec: dict) -> dict:
             scene.solver, scheme=spec["scheme"]))
     if spec.get("coupling"):
         scene = dataclasses.replace(scene, housing=dataclasses.replace(
-            scene.housing, coupling=spec["coupling"]))
+            scene.housing, coupling=spec["coupling"],
+            residual_flexibility=spec.get("residual_flexibility", True)))
     modes = read_modes(spec["modes"]) if spec["modes"] else \
         synthetic_housing(scene, spec["n_modes"])
     w0 = time.perf_counter()
@@ -107,7 +108,10 @@ SCHEME_TARGETS = {"newmark": 1.0, "newmark-events": 3.0, "generalized-alpha": 1.
 
 
 #: The partitioned exchanges (housing.coupling, with newmark), and issue 19's cost target
-#: against the condensed newmark (None: none asked).
+#: against the condensed newmark (None: none asked). Each runs the scene as it is, and
+#: without the residual flexibility, whose massless seat DOFs make the exchange slow
+#: (Aitken) or divergent at every dt (fixed-point): see
+#: docs/numerics.md, "Rotor-housing coupling".
 COUPLING_TARGETS = {"fixed-point": None, "aitken": 4.0}
 
 
@@ -120,8 +124,10 @@ def every_scheme(modes_file, dt: float, t_end: float, repeats: int, n_modes: int
     with its message."""
     variants = [(scheme, {"scheme": scheme}, target) for scheme, target in
                 SCHEME_TARGETS.items()]
-    variants += [(f"newmark/{c}", {"coupling": c}, target) for c, target in
-                 COUPLING_TARGETS.items()]
+    for c, target in COUPLING_TARGETS.items():
+        variants += [(f"newmark/{c}", {"coupling": c}, target),
+                     (f"newmark/{c}, no residual flexibility",
+                      {"coupling": c, "residual_flexibility": False}, None)]
     out = {}
     for name, extra, target in variants:
         spec = {"engine": "native", "dt": dt, "t_end": t_end, "modes": modes_file,

@@ -49,7 +49,7 @@ def _run_case(args):
     case = with_parameters(scene, T_s, loss, c)
     case = dataclasses.replace(case, output=dataclasses.replace(case.output, state_interval_s=0.0))
     modes = read_modes(modes_file) if modes_file else None
-    result, stats = simulate(case, modes=modes, say=lambda m: None)
+    result, stats = simulate(case, modes=modes, say=lambda m: None, engine="auto")
     s = summarize(result, stats)
     keep = ("peak_impact_force_N", "steady_impact_force_N", "max_housing_accel_mps2",
             "contact_time_fraction", "forward_impacts", "reverse_impacts", "wall_time_s")

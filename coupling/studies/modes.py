@@ -75,7 +75,7 @@ def study_modes(scene: Scene, counts, t_end: float, window: float, cache_dir: Pa
             case_scene = dataclasses.replace(scene, housing=dataclasses.replace(
                 scene.housing, residual_flexibility=residual))
             wall = time.perf_counter()
-            result, stats = simulate(case_scene, modes=modes, say=say)
+            result, stats = simulate(case_scene, modes=modes, say=say, engine="auto")
             figures = case_figures(result, t_end - window)
             cases.append({"n_modes": modes.n_modes, "f_max_Hz": float(modes.frequencies_hz[-1]),
                           "residual_flexibility": residual, "status": stats.status,

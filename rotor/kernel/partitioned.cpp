@@ -76,6 +76,11 @@ void Partitioned::build(Model &model, Newton &newton, const Newmark &newmark,
   KHX_.build(nh_, n_, sp.h_kx);
   CHX_.build(nh_, n_, sp.h_cx);
   S_.build(ns_, nh_, sp.seat_s);
+  diagonal_ = true;
+  for (const DenseRows *A : {&Mb_, &Cb_, &Kb_})
+    for (int i = 0; i < nh_; ++i)
+      for (int32_t p = A->ptr[i]; p < A->ptr[i + 1]; ++p)
+        if (A->col[p] != i) diagonal_ = false;
   trial_.resize(n_);
   for (Vec *v : {&delta_}) v->assign(n_, 0.0);
   for (Vec *v : {&F_H_, &d_H_, &r_H_, &tmp_, &tmp2_, &a_c_, &v_c_, &rhs_, &Ma_})
@@ -122,6 +127,10 @@ void Partitioned::housing_step(const double *F_H, const State &s0, double dt, do
   Cb_.mul(exact_, v_c_.data(), tmp2_.data());
   Kb_.mul(exact_, q, rhs_.data());
   for (int i = 0; i < nh; ++i) d_H[i] = ((F_H[i] - tmp_[i]) - tmp2_[i]) - rhs_[i];
+  if (diagonal_ && !exact_) {   // the LU's triangular solves of a diagonal K_eff
+    for (int i = 0; i < nh; ++i) d_H[i] = d_H[i] / lu->lu[i + (size_t)i * nh];
+    return;
+  }
   int info = 0, nn = nh, one = 1;
   dgetrs_("N", &nn, &one, lu->lu.data(), &nn, lu->ipiv.data(), d_H, &nn, &info, 1);
 }
@@ -161,9 +170,20 @@ int Partitioned::step(const State &s0, double dt, State &s1, int &iters) {
     delta_ = newton_->delta();
     // 2. the bearings' forces on the housing's rows
     const double *fc = newton_->fc().data() + nr, *fn = newton_->fn().data() + nr;
-    KHX_.mul(exact_, newton_->q1().data(), tmp_.data());
-    CHX_.mul(exact_, newton_->v1().data(), tmp2_.data());
-    for (int i = 0; i < nh; ++i) F_H_[i] = ((fc[i] + fn[i]) - tmp_[i]) - tmp2_[i];
+    if (exact_) {     // PartitionedStepper._seat_forces
+      KHX_.mul(true, newton_->q1().data(), tmp_.data());
+      CHX_.mul(true, newton_->v1().data(), tmp2_.data());
+      for (int i = 0; i < nh; ++i) F_H_[i] = ((fc[i] + fn[i]) - tmp_[i]) - tmp2_[i];
+    } else {
+      // The same forces from the last residual's K q1 and C v1 (every row's): K_HX q1 is
+      // (K q1)_H less the housing's own K_b q1_H, and K_HX is dense (each seat's row
+      // spans all the modes) where K_b is nearly diagonal.
+      const double *Kq = newton_->Kq().data() + nr, *Cv = newton_->Cv().data() + nr;
+      Kb_.mul(false, newton_->q1().data() + nr, tmp_.data());
+      Cb_.mul(false, newton_->v1().data() + nr, tmp2_.data());
+      for (int i = 0; i < nh; ++i)
+        F_H_[i] = (fc[i] + fn[i]) - (Kq[i] - tmp_[i]) - (Cv[i] - tmp2_[i]);
+    }
     // 3. the housing's step; 4. the seat-motion residual
     housing_step(F_H_.data(), s0, dt, d_H_.data());
     for (int i = 0; i < nh; ++i) r_H_[i] = d_H_[i] - delta_[nr + i];

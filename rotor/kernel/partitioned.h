@@ -96,6 +96,7 @@ class Partitioned {
     std::vector<int> ipiv;
   };
   std::vector<HousingLU> lus_;
+  bool diagonal_ = false;           // K_b, C_b, M_b diagonal: the fast mode divides
   State trial_;
   Vec delta_, F_H_, d_H_, r_H_, r_, r_prev_, dr_, Sd_, tmp_, tmp2_, a_c_, v_c_, rhs_;
   Vec Ma_;

@@ -171,6 +171,8 @@ class Newton {
   const Vec &v1() const { return v1_; }
   const Vec &fc() const { return fc_; }
   const Vec &fn() const { return fn_; }
+  const Vec &Cv() const { return Cv_; }   // C v1 and K q1 of the last iterate (its own)
+  const Vec &Kq() const { return Kq_; }
   int why_kind = 0;                 // the last failure: its Outcome,
   double why_t1 = 0.0, why_dt = 0.0;   // the time it aimed at [s] and its step [s]
   double why_load = 0.0, why_hi = 0.0;  // NO_REGIME: the load needed, its bound [N]
