@@ -84,8 +84,10 @@ def markdown(r: dict) -> str:
                   "|---|---|---|---|---|---|---|"]
         for name, row in sch["runs"].items():
             if row.get("status", "ok") != "ok":
+                why = row["message"]       # the innermost reason, without the halvings
+                why = why[why.find("the rotor-housing"):] if "the rotor-housing" in why else why
                 lines.append(f"| {name} | stopped at t = {row['t_stop_s']:.3g} s | | | | | "
-                             f"{row['message'].split(': ', 2)[-1]} |")
+                             f"{why} |")
                 continue
             target = row["target_cost_vs_newmark"]
             exchanges = row.get("exchanges_per_step")
