@@ -26,6 +26,17 @@ Contact laws, while delta > 0:
   restitution at a reference impact speed (rotor.restitution); continuous at onset
   (docs/numerics.md, "Contact law with restitution (Hunt-Crossley)").
 
+**Mesh stiffness and transmission error** (rotor.mesh): the spring k may vary with the
+mesh position (contact ratio, a table, harmonics); a loaded flank then carries k(phi) d,
+phi the phase of the mesh cycle at the pinion's rotation. The reference stiffness k_ref
+(the mean over a cycle) is the conservative part, with potential k_ref d^2 / 2, and the
+Newton tangent's; (k(phi) - k_ref) d is non-conservative work (the parametric excitation
+that the drive feeds). A static transmission error e(phi) [m] adds to S as a pitch error
+does. A helical pair ('helical', helix angle beta) loads each flank along
++-t + tan(alpha_t) s_hat +- tan(beta) a_p per unit tangential load, alpha_t the transverse
+pressure angle: the tooth force's tangential, radial and axial parts W_t, W_t tan(alpha_t)
+and W_t tan(beta).
+
 **No-pull convention**: the total force is clamped at zero, f = max(law, 0), as Modelica's
 backlash element does: a damped tooth pair separating fast never pulls the members
 together. ``f`` (reported as the impact force) is the tangential load W_t on the pitch
@@ -42,6 +53,7 @@ import numpy as np
 
 from .elements import Nonlinear, Surface
 from .layout import Layout
+from .mesh import MeshFunction, mesh_phase
 
 TWO_PI = 2.0 * math.pi
 #: Angles this close below a whole revolution [rad] count as its start: the paper's
@@ -139,12 +151,14 @@ class MeshGeometry:
 
 
 def mesh_geometry(kind: str, X_p, a_p, X_g, a_g, r_p: float, r_g: float,
-                  pressure_angle: float, tol: float = 0.02) -> MeshGeometry:
-    """Pitch point, tangent and flank directions of a spur or straight bevel pair.
+                  pressure_angle: float, tol: float = 0.02, helix: float = 0.0) -> MeshGeometry:
+    """Pitch point, tangent and flank directions of a spur, helical or straight bevel pair.
 
     ``X_*`` are the member nodes (pitch-plane centres) [m], ``a_*`` the shaft axes,
-    ``pressure_angle`` [rad]. Raises :class:`GearGeometryError` when the positions do not
-    fit the pitch radii within ``tol`` (relative).
+    ``pressure_angle`` [rad] (a helical pair's normal one), ``helix`` [rad] a helical
+    pair's helix angle beta (> 0: the forward flank's load pushes the gear along +a_p).
+    Raises :class:`GearGeometryError` when the positions do not fit the pitch radii within
+    ``tol`` (relative).
     """
     X_p, X_g = np.asarray(X_p, float), np.asarray(X_g, float)
     a_p, a_g = (np.asarray(a, float) / np.linalg.norm(a) for a in (a_p, a_g))
@@ -163,9 +177,9 @@ def mesh_geometry(kind: str, X_p, a_p, X_g, a_g, r_p: float, r_g: float,
             f"off its pitch plane; expected r_g = {r_g:.6g} m and 0: place the members so "
             "that their pitch circles touch")
     parallel = np.linalg.norm(np.cross(a_p, a_g)) < 1e-6
-    if kind == "spur":
+    if kind in ("spur", "helical"):
         if not parallel:
-            raise GearGeometryError("a spur pair needs parallel shafts")
+            raise GearGeometryError(f"a {kind} pair needs parallel shafts")
         s_hat, cone_p, cone_g = r_hat_p, 0.0, 0.0
     else:
         if parallel:
@@ -184,9 +198,14 @@ def mesh_geometry(kind: str, X_p, a_p, X_g, a_g, r_p: float, r_g: float,
         cone_p = math.asin(min(1.0, r_p / np.linalg.norm(P - apex_p)))
         cone_g = math.asin(min(1.0, r_g / np.linalg.norm(P - apex_g)))
     t = np.cross(a_p, r_hat_p)
-    tan_a = math.tan(pressure_angle)
-    return MeshGeometry(r_p, r_g, P, rho_p, rho_g, t, s_hat, t + tan_a * s_hat,
-                        -t + tan_a * s_hat, cone_p, cone_g)
+    if kind == "helical":
+        # transverse pressure angle, and the axial part of the tooth load
+        tan_a = math.tan(pressure_angle) / math.cos(helix)
+        axial = math.tan(helix) * a_p
+    else:
+        tan_a, axial = math.tan(pressure_angle), np.zeros(3)
+    return MeshGeometry(r_p, r_g, P, rho_p, rho_g, t, s_hat, t + tan_a * s_hat + axial,
+                        -t + tan_a * s_hat - axial, cone_p, cone_g)
 
 
 # -------------------------------------------------------------------------- element
@@ -194,8 +213,11 @@ def mesh_geometry(kind: str, X_p, a_p, X_g, a_g, r_p: float, r_g: float,
 class GearPair:
     """A gear mesh between a pinion and a gear on two shafts.
 
-    Parameters (SI): ``module`` [m], ``pressure_angle`` [rad], ``k`` contact stiffness
-    [N/m], ``c`` contact damping C_g [N s/m], ``B0`` initial backlash [m],
+    Parameters (SI): ``module`` [m] (a helical pair's normal module), ``pressure_angle``
+    [rad] (its normal one), ``k`` contact stiffness [N/m] (with ``stiffness``, a
+    rotor.mesh.MeshFunction of the mesh phase, its mean), ``transmission_error`` a
+    MeshFunction [m] or None, ``helix`` [rad] a helical pair's helix angle (see
+    mesh_geometry), ``c`` contact damping C_g [N s/m], ``B0`` initial backlash [m],
     ``n_B`` the paper's single backlash sensitivity vector (Eq. 8) or None to derive one
     per flank (the load acts along each flank's m either way), ``error_p``/``error_g``
     pitch errors, each in its member's meshing sense of rotation, ``contact_law`` 'paper'
@@ -221,8 +243,19 @@ class GearPair:
     error_g: PitchError = field(default_factory=PitchError)
     contact_law: str = "paper"
     alpha: float = 0.0
+    stiffness: Optional[MeshFunction] = None
+    transmission_error: Optional[MeshFunction] = None
+    helix: float = 0.0
 
     def __post_init__(self):
+        if self.kind not in ("spur", "helical", "bevel"):
+            raise ValueError(f"gear {self.name}: kind 'spur', 'helical' or 'bevel', got "
+                             f"{self.kind!r}")
+        if self.helix != 0.0 and self.kind != "helical":
+            raise ValueError(f"gear {self.name}: a helix angle belongs to a 'helical' pair")
+        if not abs(self.helix) < math.radians(60.0):
+            raise ValueError(f"gear {self.name}: helix angle within +-60 deg, got "
+                             f"{math.degrees(self.helix):.4g} deg")
         if self.contact_law not in CONTACT_LAWS:
             raise ValueError(f"gear {self.name}: contact law 'paper' or 'hunt-crossley', "
                              f"got {self.contact_law!r}")
@@ -236,11 +269,12 @@ class GearPair:
 
     @property
     def r_p(self) -> float:
-        return self.module * self.pinion_teeth / 2
+        """Pitch radius [m]: z m / 2, with the transverse module m_n / cos(beta)."""
+        return self.module * self.pinion_teeth / (2 * math.cos(self.helix))
 
     @property
     def r_g(self) -> float:
-        return self.module * self.gear_teeth / 2
+        return self.module * self.gear_teeth / (2 * math.cos(self.helix))
 
     def stations(self):
         return [(self.pinion_shaft, self.pinion_s), (self.gear_shaft, self.gear_s)]
@@ -250,7 +284,7 @@ class GearPair:
         sp, sg = shafts[self.pinion_shaft], shafts[self.gear_shaft]
         return mesh_geometry(self.kind, sp.point(self.pinion_s), sp.axis,
                              sg.point(self.gear_s), sg.axis, self.r_p, self.r_g,
-                             self.pressure_angle)
+                             self.pressure_angle, helix=self.helix)
 
     def add_linear(self, layout, M, C, K):
         pass
@@ -290,6 +324,14 @@ class GearImpact(Nonlinear):
             self.pen_rows = (self.w_S - dU, -self.w_S - dU)
         self.k, self.c, self.B0 = pair.k, pair.c, pair.B0
         self.hunt_crossley, self.alpha = pair.contact_law == "hunt-crossley", pair.alpha
+        # the mesh's periodic functions, None where they do not vary (constant k, no error)
+        self.stiffness = pair.stiffness if pair.stiffness is not None and \
+            pair.stiffness.varies else None
+        if self.stiffness is not None:
+            self.k = self.stiffness.average()       # k_ref: tangent, potential, switching
+        self.ste = pair.transmission_error if pair.transmission_error is not None and \
+            pair.transmission_error.varies else None
+        self.teeth = pair.pinion_teeth
         self._active = (False, False)
 
     def _unclamped(self, spring, rate):
@@ -305,15 +347,27 @@ class GearImpact(Nonlinear):
         return self._errors(q)[0]
 
     def _errors(self, q):
-        """E = E_p - E_g along t [m], and dE/dq as (slope on theta_p, slope on theta_g)."""
-        Ep, dEp = self.pair.error_p(self.w_theta_p @ q)
+        """E = E_p - E_g (+ the transmission error) along t [m], and dE/dq as (slope on
+        theta_p, slope on theta_g)."""
+        theta_p = self.w_theta_p @ q
+        Ep, dEp = self.pair.error_p(theta_p)
         Eg, dEg = self.pair.error_g(self.sigma_g * (self.w_theta_g @ q))
+        if self.ste is not None:
+            e, de = self.ste(mesh_phase(self.teeth, theta_p))
+            return Ep - Eg + e, dEp + de * self.teeth / TWO_PI, -self.sigma_g * dEg
         return Ep - Eg, dEp, -self.sigma_g * dEg
+
+    def mesh_stiffness(self, q) -> float:
+        """k at the mesh position of q [N/m] (k_ref when it does not vary)."""
+        if self.stiffness is None:
+            return self.k
+        return self.stiffness(mesh_phase(self.teeth, self.w_theta_p @ q))[0]
 
     def _flanks(self, q, v):
         """Per flank (forward, reverse): (penetration [m], its gradient, force row,
         spring force k d [N], total force after the no-pull clamp [N]); None when open."""
         E, sp, sg = self._errors(q)
+        k = self.mesh_stiffness(q)
         out = []
         for sign, w_pen, w_force in zip((1.0, -1.0), self.pen_rows, self.force_rows):
             d = w_pen @ q + sign * E - self.B0
@@ -322,7 +376,7 @@ class GearImpact(Nonlinear):
                 continue
             grad = w_pen if sp == 0.0 and sg == 0.0 else \
                 w_pen + sign * (sp * self.w_theta_p + sg * self.w_theta_g)
-            spring = self.k * d
+            spring = k * d
             total = max(self._unclamped(spring, grad @ v), 0.0)     # no-pull
             out.append((d, grad, w_force, spring, total))
         return out
@@ -333,11 +387,13 @@ class GearImpact(Nonlinear):
             if fl is None:
                 continue
             d, grad, w_force, spring, total = fl
-            # The load acts at the pitch point along m (w_force). The part -spring * grad
-            # has the potential k d^2 / 2; the rest (damping, the work of the pitch-error
-            # excitation, and of a prescribed n_B) is non-conservative.
-            f_c -= spring * grad
-            f_n -= total * w_force - spring * grad
+            # The load acts at the pitch point along m (w_force). The part -k_ref d grad
+            # has the potential k_ref d^2 / 2; the rest (damping, the work of the
+            # pitch-error excitation, of a prescribed n_B and of a varying mesh
+            # stiffness) is non-conservative.
+            conservative = spring if self.stiffness is None else self.k * d
+            f_c -= conservative * grad
+            f_n -= total * w_force - conservative * grad
             active[i] = total > 0.0
         self._active = tuple(active)
         return self._active
@@ -369,18 +425,28 @@ class GearImpact(Nonlinear):
         """
         cp = self.pair.error_p.curvature(self.w_theta_p @ q)
         cg = -self.pair.error_g.curvature(self.sigma_g * (self.w_theta_g @ q))
+        k, dk = self.k, 0.0               # k at q, and dk / d theta_p [N/m/rad]
+        if self.stiffness is not None:
+            k, dk_dphi = self.stiffness(mesh_phase(self.teeth, self.w_theta_p @ q))
+            dk = dk_dphi * self.teeth / TWO_PI
+        if self.ste is not None:          # the error's curvature, as a pitch error's
+            cp += self.ste.curvature(mesh_phase(self.teeth, self.w_theta_p @ q)) \
+                * (self.teeth / TWO_PI) ** 2
         for sign, fl in zip((1.0, -1.0), self._flanks(q, v)):
             if fl is None or fl[4] <= 0.0:
                 continue                      # open, or clamped by the no-pull rule
-            _, grad, w_force, spring, _ = fl
+            d, grad, w_force, spring, _ = fl
             rate = grad @ v
             drate = sign * (cp * (self.w_theta_p @ v) * self.w_theta_p
                             + cg * (self.w_theta_g @ v) * self.w_theta_g)
             if self.hunt_crossley:
-                dW_dd, dW_drate = self.k * (1.0 + self.alpha * rate), spring * self.alpha
+                dW_dd, dW_drate = k * (1.0 + self.alpha * rate), spring * self.alpha
             else:
-                dW_dd, dW_drate = self.k, self.c
-            K_t += np.outer(w_force, dW_dd * grad + dW_drate * drate)
+                dW_dd, dW_drate = k, self.c
+            # W depends on the mesh position through k(phi(theta_p)) too
+            dW_dk = d * (1.0 + self.alpha * rate) if self.hunt_crossley else d
+            K_t += np.outer(w_force, dW_dd * grad + dW_drate * drate
+                            + dW_dk * dk * self.w_theta_p)
             C_t += np.outer(w_force, dW_drate * grad)
 
     def switching(self, q, v):
@@ -399,12 +465,13 @@ class GearImpact(Nonlinear):
         """
         E, sp, sg = self._errors(q)
         scale = max(self.k, 1.0)
+        k = self.mesh_stiffness(q)
         out = np.empty(2)
         for i, (sign, w_pen) in enumerate(zip((1.0, -1.0), self.pen_rows)):
             d = w_pen @ q + sign * E - self.B0
             rate = w_pen @ v if sp == 0.0 and sg == 0.0 else \
                 (w_pen + sign * (sp * self.w_theta_p + sg * self.w_theta_g)) @ v
-            out[i] = min(scale * d, self._unclamped(self.k * d, rate))
+            out[i] = min(scale * d, self._unclamped(k * d, rate))
         return out
 
     def evaluate_in(self, state, t, q, v, f_c, f_n):
@@ -415,6 +482,7 @@ class GearImpact(Nonlinear):
         in f_n), so that where ``state`` is the state ``evaluate`` returns, both give the
         same arrays."""
         E, sp, sg = self._errors(q)
+        k = self.mesh_stiffness(q)
         for i, (sign, w_pen, w_force) in enumerate(zip((1.0, -1.0), self.pen_rows,
                                                        self.force_rows)):
             d = w_pen @ q + sign * E - self.B0
@@ -422,12 +490,13 @@ class GearImpact(Nonlinear):
                 continue
             grad = w_pen if sp == 0.0 and sg == 0.0 else \
                 w_pen + sign * (sp * self.w_theta_p + sg * self.w_theta_g)
-            spring = self.k * d
-            f_c -= spring * grad
+            spring = k * d
+            conservative = spring if self.stiffness is None else self.k * d
+            f_c -= conservative * grad
             if state[i]:
-                f_n -= self._unclamped(spring, grad @ v) * w_force - spring * grad
+                f_n -= self._unclamped(spring, grad @ v) * w_force - conservative * grad
             else:
-                f_n += spring * grad
+                f_n += conservative * grad
         self._active = (bool(state[0]), bool(state[1]))
         return self._active
 
@@ -453,27 +522,43 @@ class GearImpact(Nonlinear):
         return [(0.0, 0.0) if fl is None else (fl[4], fl[4] - fl[3])
                 for fl in self._flanks(q, v)]
 
+    @property
+    def whine(self) -> bool:
+        """Whether the mesh stiffness varies or a transmission error excites the mesh (then
+        it also reports them)."""
+        return self.stiffness is not None or self.ste is not None
+
     def signal_names(self) -> list[str]:
-        """The names of ``signals``' entries, in order."""
+        """The names of ``signals``' entries, in order; with a varying mesh (``whine``)
+        also the mesh stiffness and the dynamic transmission error."""
         n = self.name
-        return [f"{n}_S_m", f"{n}_backlash_forward_m", f"{n}_backlash_reverse_m",
-                f"{n}_impact_force_N", f"{n}_damping_force_N", f"{n}_contact_state",
-                f"{n}_pinion_accel_rad_per_s2", f"{n}_gear_accel_rad_per_s2"]
+        names = [f"{n}_S_m", f"{n}_backlash_forward_m", f"{n}_backlash_reverse_m",
+                 f"{n}_impact_force_N", f"{n}_damping_force_N", f"{n}_contact_state",
+                 f"{n}_pinion_accel_rad_per_s2", f"{n}_gear_accel_rad_per_s2"]
+        if self.whine:
+            names += [f"{n}_mesh_stiffness_N_per_m", f"{n}_dte_m"]
+        return names
 
     def signals(self, t, q, v, a):
         E, _, _ = self._errors(q)
-        S = self.w_S @ q + E
+        S_kin = self.w_S @ q
+        S = S_kin + E
         B_f = S - (self.pen_rows[0] @ q + E - self.B0)
         B_r = -S - (self.pen_rows[1] @ q - E - self.B0)
         (ff, dfd), (fr, drd) = self.contact_forces(q, v)
         state = (1 if ff > 0 else 0) - (1 if fr > 0 else 0)
-        return dict(zip(self.signal_names(),
-                        (S, B_f, B_r, ff - fr, dfd - drd, float(state), self.w_theta_p @ a,
-                         self.w_theta_g @ a)))
+        values = [S, B_f, B_r, ff - fr, dfd - drd, float(state), self.w_theta_p @ a,
+                  self.w_theta_g @ a]
+        if self.whine:
+            # DTE: the members' relative displacement on the pitch circle from their
+            # motion alone (S without the pitch and transmission errors) [m]
+            values += [self.mesh_stiffness(q), S_kin]
+        return dict(zip(self.signal_names(), values))
 
     def kernel_record(self, kernel):
         """The kernel's ``gear`` record (rotor/kernel/gk_records.h): both flanks' rows, the
-        contact law, both members' pitch errors, and the eight signals."""
+        contact law, both members' pitch errors, the mesh stiffness and transmission error
+        (constant, with nothing, where they do not vary), and the signals."""
         pair, who = self.pair, f"gear {self.name}"
         return kernel.element(
             "gear", signals=self.signal_names(),
@@ -484,7 +569,10 @@ class GearImpact(Nonlinear):
             **pair.error_p.kernel_fields(kernel, "pinion", who),
             **pair.error_g.kernel_fields(kernel, "gear", who),
             law=kernel.code(CONTACT_LAWS[pair.contact_law]), k=float(self.k), c=float(self.c),
-            alpha=float(self.alpha), B0=float(self.B0), sigma_g=float(self.sigma_g))
+            alpha=float(self.alpha), B0=float(self.B0), sigma_g=float(self.sigma_g),
+            teeth_p=int(self.teeth), whine=int(self.whine),
+            **(self.stiffness or MeshFunction()).kernel_fields(kernel, "stiffness"),
+            **(self.ste or MeshFunction()).kernel_fields(kernel, "ste"))
 
 
 class FlankOnset(Surface):
@@ -508,5 +596,5 @@ class FlankOnset(Surface):
             g.append(d)
             W.append(grad)
             N.append(-e.force_rows[i])         # the load acts against the flank's m
-            hi.append(max(e._unclamped(e.k * d, grad @ v), 0.0))
+            hi.append(max(e._unclamped(e.mesh_stiffness(q) * d, grad @ v), 0.0))
         return np.array(g), W, N, np.array(hi)

@@ -155,10 +155,11 @@ def test_check_warns_of_a_unit_mistake_on_stderr_and_exits_0(tmp_path, capsys):
 
 
 def test_run_of_a_bad_scene_exits_2_before_running(tmp_path, capsys):
-    path = scene_file(tmp_path, GEAR_PAIR.replace('type = "spur"', 'type = "helical"'))
+    path = scene_file(tmp_path, GEAR_PAIR.replace('type = "spur"', 'type = "worm"'))
     assert main(["run", str(path), "-o", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert f"gears: error: {path}: gears[0].type: expected one of 'spur', 'bevel'" in err
+    assert f"gears: error: {path}: gears[0].type: expected one of 'spur', 'helical', " \
+        "'bevel'" in err
     assert not (tmp_path / "out").exists()
 
 

@@ -318,8 +318,8 @@ BAD = [
      _set(("bearings",), [dict(BEARING, axial_k1_N_per_m=1e6, axial_k2_N_per_m=1e7)]),
      "bearings[0].axial_knee_m", ["a knee displacement"]),
     # bad choices
-    ("bad-gear-type", _set(("gears", 0, "type"), "helical"),
-     "gears[0].type", ["one of 'spur', 'bevel'", "'helical'"]),
+    ("bad-gear-type", _set(("gears", 0, "type"), "worm"),       # not modelled
+     "gears[0].type", ["one of 'spur', 'helical', 'bevel'", "'worm'"]),
     ("misspelt-model", _set(("scene", "model"), "torsoin"),
      "scene.model", ["did you mean 'torsion'"]),
     ("bad-loss-kind", _set(("losses", 0, "kind"), "cubic"),

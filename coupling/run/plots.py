@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from coupling.run.files import written
+from coupling.run.spectra import (ORDERS, amplitude_spectrum, analysis_window, mesh_frequency,
+                                  mesh_signals)
 
 
 def _pyplot():
@@ -94,23 +96,61 @@ def plot_housing_acceleration(result, sensor, window=None, ax=None):
     return fig
 
 
-def plot_housing_spectrum(result, sensor, window_s: float = 0.5, ax=None):
+def mark_mesh_orders(ax, result, gears, window_s: float):
+    """Dashed lines at each mesh's orders 1-3 (coupling.run.spectra), labelled."""
+    for gear in gears:
+        f_mesh = mesh_frequency(result, gear, window_s)
+        if not np.isfinite(f_mesh):
+            continue
+        for n in ORDERS:
+            ax.axvline(n * f_mesh, color="tab:red", ls="--", lw=0.6, alpha=0.7)
+            ax.annotate(f"{n}x mesh ({n * f_mesh:.0f} Hz)" if n == 1 else f"{n}x",
+                        (n * f_mesh, 1.0), xycoords=("data", "axes fraction"),
+                        xytext=(3, -12), textcoords="offset points", fontsize=7,
+                        color="tab:red")
+
+
+def plot_housing_spectrum(result, sensor, window_s: float = 0.5, ax=None, gears=()):
     """Amplitude spectrum of the lateral housing acceleration over the last ``window_s`` s
-    (Hann window; amplitudes of the sinusoids [m/s^2])."""
+    (Hann window; amplitudes of the sinusoids [m/s^2]), the meshes' orders marked."""
     fig, ax = _axes(ax, f"Spectrum of the housing acceleration at {sensor} "
                         f"(last {window_s:g} s)")
     t = result.t
-    sel = t >= t[-1] - window_s
-    dt = float(np.median(np.diff(t[sel]))) if sel.sum() > 2 else 1.0
+    sel = analysis_window(t, window_s)
     for d, color in (("y", "k"), ("z", "tab:blue")):
         a = result.signals[f"housing_{sensor}_accel_{d}_m_per_s2"][sel]
-        w = np.hanning(len(a))
-        amp = 2 * np.abs(np.fft.rfft((a - a.mean()) * w)) / w.sum()
-        ax.plot(np.fft.rfftfreq(len(a), dt), amp, lw=0.7, color=color, label=d)
+        f, amp = amplitude_spectrum(t[sel], a)
+        ax.plot(f, amp, lw=0.7, color=color, label=d)
+    dt = float(np.median(np.diff(t[sel]))) if sel.sum() > 2 else 1.0
     ax.set_xlim(0, min(10000.0, 0.5 / dt))
+    mark_mesh_orders(ax, result, gears, window_s)
     ax.set_xlabel("Frequency (Hz)")
     ax.set_ylabel("Amplitude (m/s$^2$)")
     ax.legend()
+    return fig
+
+
+def plot_mesh_spectra(result, gear, window_s: float = 0.5):
+    """The mesh force's and the dynamic transmission error's amplitude spectra over the
+    last ``window_s`` s, with the mesh orders marked."""
+    plt = _pyplot()
+    signals = mesh_signals(result, gear)
+    fig, axes = plt.subplots(len(signals), 1, figsize=(9, 3.2 * len(signals)), squeeze=False)
+    t = result.t
+    sel = analysis_window(t, window_s)
+    dt = float(np.median(np.diff(t[sel]))) if sel.sum() > 2 else 1.0
+    for ax, (label, (name, unit)) in zip(axes[:, 0], signals.items()):
+        f, amp = amplitude_spectrum(t[sel], result.signals[name][sel])
+        scale, shown = (1e6, "um") if unit == "m" else (1.0, unit)
+        ax.semilogy(f, np.maximum(amp * scale, 1e-30), lw=0.7, color="k")
+        ax.set_xlim(0, min(10000.0, 0.5 / dt))
+        top = float(np.max(amp * scale)) if len(amp) else 1.0
+        ax.set_ylim(max(top * 1e-6, 1e-30), top * 3)
+        mark_mesh_orders(ax, result, [gear], window_s)
+        ax.set_title(f"Spectrum of the {label} of {gear} (last {window_s:g} s)")
+        ax.set_xlabel("Frequency (Hz)")
+        ax.set_ylabel(f"Amplitude ({shown})")
+        ax.grid(True, alpha=0.3)
     return fig
 
 
@@ -146,7 +186,11 @@ def write_plots(result, gears_B0: dict, out_dir: Path, zoom=None) -> list[Path]:
             if zoom is not None:
                 save(plot_housing_acceleration(result, sensor, zoom),
                      f"housing_{sensor}_accel_zoom.png")
-            save(plot_housing_spectrum(result, sensor), f"housing_{sensor}_spectrum.png")
+            save(plot_housing_spectrum(result, sensor, gears=list(gears_B0)),
+                 f"housing_{sensor}_spectrum.png")
+    for gear in gears_B0:
+        if mesh_signals(result, gear):
+            save(plot_mesh_spectra(result, gear), f"{gear}_spectra.png")
     for name in result.signals:
         if name.startswith("bearing_") and name.endswith("_axial_e_m"):
             save(plot_signal(result, name, "Axial displacement (um)",

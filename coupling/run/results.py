@@ -263,6 +263,11 @@ def summarize(result: Result, stats, steady_window_s: float = 0.5) -> dict:
     for k, v in result.signals.items():
         if k.startswith("speed_"):
             out[f"final_{k}"] = float(v[-1])
+    whine = [g for g in result.gear_names() if f"{g}_dte_m" in result.signals]
+    if whine and not no_steady:
+        # the whine lines: each varying mesh's orders in its force, DTE and the housing
+        from coupling.run.spectra import mesh_orders_summary
+        out["mesh_orders"] = mesh_orders_summary(result, whine, steady_window_s)
     if no_steady:
         out.update({k: None for k in out if "steady_" in k and k not in
                     ("steady_window_s", "steady_note")})

@@ -3,12 +3,15 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Optional
 
 import numpy as np
 
 from rotor.elements import Bearing, Disk, Loss
 from rotor.motor import Motor, linear_motor_law, table_motor_law
 from rotor.gear import GearGeometryError, GearPair, PitchError
+from rotor.mesh import MeshFunction
+from rotor.mesh_iso import IsoMesh, iso6336
 from rotor.model import RotorModel, assemble
 from rotor.restitution import hunt_crossley_alpha
 from rotor.shaft import Shaft
@@ -35,6 +38,53 @@ def _pitch_error(spec: GearSpec, member: str) -> PitchError:
                       table=tuple(getattr(pe, f"{member}_table_m")))
 
 
+def _mesh_stiffness(spec: GearSpec) -> Optional[MeshFunction]:
+    """The mesh stiffness along the mesh cycle (rotor.mesh), None when constant."""
+    ms = spec.mesh_stiffness
+    if ms.kind == "constant":
+        return None
+    if ms.kind == "contact-ratio":
+        return MeshFunction("contact-ratio", single=ms.single_N_per_m, double=ms.double_N_per_m,
+                            contact_ratio=ms.contact_ratio, overlap_ratio=ms.overlap_ratio,
+                            smoothing=ms.smoothing)
+    if ms.kind == "table":
+        return MeshFunction("table", table=tuple(ms.values_N_per_m))
+    if ms.kind == "harmonics":
+        return MeshFunction("harmonics", mean=spec.contact_stiffness_N_per_m,
+                            harmonics=_harmonics(ms.orders, ms.amplitudes_N_per_m,
+                                                 ms.phases_deg))
+    iso = iso_mesh(spec)
+    return MeshFunction("contact-ratio", single=iso.single, double=iso.double,
+                        contact_ratio=iso.eps_alpha,
+                        overlap_ratio=iso.eps_beta if spec.type == "helical" else 0.0,
+                        smoothing=ms.smoothing)
+
+
+def iso_mesh(spec: GearSpec) -> IsoMesh:
+    """ISO 6336-1's estimate for a gear mesh with mesh_stiffness.kind = 'iso6336'."""
+    ms = spec.mesh_stiffness
+    return iso6336(spec.pinion.teeth, spec.gear.teeth, spec.module_m, ms.face_width_m,
+                   math.radians(spec.pressure_angle_deg), math.radians(spec.helix_angle_deg),
+                   *ms.profile_shifts, blank=ms.blank_factor,
+                   tip_diameters=ms.tip_diameters_m, center_distance=ms.center_distance_m)
+
+
+def _harmonics(orders, amplitudes, phases_deg) -> tuple:
+    phases = phases_deg or (0.0,) * len(orders)
+    return tuple((int(n), float(a), math.radians(p)) for n, a, p in zip(orders, amplitudes,
+                                                                        phases))
+
+
+def _transmission_error(spec: GearSpec) -> Optional[MeshFunction]:
+    te = spec.transmission_error
+    if te.kind == "none":
+        return None
+    if te.kind == "table":
+        return MeshFunction("table", table=tuple(te.values_m))
+    return MeshFunction("harmonics", harmonics=_harmonics(te.orders, te.amplitudes_m,
+                                                          te.phases_deg))
+
+
 def _alpha(spec: GearSpec) -> float:
     """The Hunt-Crossley alpha [s/m] of a mesh (0 for the paper's law)."""
     if spec.contact_law != "hunt-crossley":
@@ -54,14 +104,17 @@ def build_elements(scene: Scene) -> list:
     for l in scene.losses:
         els.append(Loss(l.name, l.shaft, l.position_m, l.kind, l.coefficient))
     for g in scene.gears:
+        stiffness = _mesh_stiffness(g)
         els.append(GearPair(
             name=g.name, kind=g.type, pinion_shaft=g.pinion.shaft, pinion_s=g.pinion.position_m,
             pinion_teeth=g.pinion.teeth, gear_shaft=g.gear.shaft, gear_s=g.gear.position_m,
             gear_teeth=g.gear.teeth, module=g.module_m,
-            pressure_angle=math.radians(g.pressure_angle_deg), k=g.contact_stiffness_N_per_m,
+            pressure_angle=math.radians(g.pressure_angle_deg),
+            k=g.contact_stiffness_N_per_m if stiffness is None else stiffness.average(),
             B0=g.backlash_m, c=g.contact_damping_N_s_per_m, n_B=g.backlash_sensitivity,
             error_p=_pitch_error(g, "pinion"), error_g=_pitch_error(g, "gear"),
-            contact_law=g.contact_law, alpha=_alpha(g)))
+            contact_law=g.contact_law, alpha=_alpha(g), stiffness=stiffness,
+            transmission_error=_transmission_error(g), helix=math.radians(g.helix_angle_deg)))
     if scene.motor is not None:
         mo = scene.motor
         law = (linear_motor_law(mo.stall_torque_Nm, mo.no_load_speed_rad_per_s)

@@ -32,9 +32,16 @@ def describe_scene(scene) -> str:
         law = (f"Hunt-Crossley e = {g.restitution:g} at {g.restitution_speed_m_per_s:g} m/s"
                if g.contact_law == "hunt-crossley" else
                f"C_g = {g.contact_damping_N_s_per_m:g} N s/m")
-        lines.append(f"  gear mesh {g.name} ({g.type}): {g.pinion.teeth}/{g.gear.teeth} teeth, "
-                     f"k = {g.contact_stiffness_N_per_m:g} N/m, B0 = {g.backlash_m:g} m, "
-                     f"{law}, pitch errors: {g.pitch_error.kind}")
+        ms = g.mesh_stiffness
+        k = (f"k = {g.contact_stiffness_N_per_m:g} N/m" if ms.kind == "constant" else
+             f"mesh stiffness {ms.kind}" + (f" (mean {g.contact_stiffness_N_per_m:g} N/m)"
+                                            if ms.kind == "harmonics" else ""))
+        helix = f", helix {g.helix_angle_deg:g} deg" if g.type == "helical" else ""
+        ste = (f", transmission error: {g.transmission_error.kind}"
+               if g.transmission_error.kind != "none" else "")
+        lines.append(f"  gear mesh {g.name} ({g.type}{helix}): {g.pinion.teeth}/{g.gear.teeth} "
+                     f"teeth, {k}, B0 = {g.backlash_m:g} m, {law}, pitch errors: "
+                     f"{g.pitch_error.kind}{ste}")
     for l in scene.losses:
         lines.append(f"  loss {l.name} ({l.kind}) on {l.shaft}: c = {l.coefficient:g}")
     if scene.motor:

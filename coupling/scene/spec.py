@@ -147,19 +147,133 @@ class PitchErrorSpec:
 
 
 @dataclass(frozen=True)
+class MeshStiffnessSpec:
+    kind: str = key("'constant': contact_stiffness_N_per_m throughout (the paper's); "
+                    "'contact-ratio': single_N_per_m while one tooth pair carries the load, "
+                    "double_N_per_m while two do (contact_ratio, overlap_ratio for a helical "
+                    "pair); 'table': values over one mesh cycle; 'harmonics': "
+                    "contact_stiffness_N_per_m plus cosines of the mesh orders; 'iso6336': "
+                    "the contact-ratio model from the geometry, ISO 6336-1 method B "
+                    "(docs/validation.md)", default="constant",
+                    choices=("constant", "contact-ratio", "table", "harmonics", "iso6336"))
+    single_N_per_m: Optional[float] = key("contact-ratio: one tooth pair's stiffness",
+                                          unit="N/m", default=None, gt=0.0,
+                                          plausible=(1e3, 1e12))
+    double_N_per_m: Optional[float] = key("contact-ratio: two pairs' stiffness", unit="N/m",
+                                          default=None, gt=0.0, plausible=(1e3, 1e12))
+    contact_ratio: Optional[float] = key("contact-ratio: transverse contact ratio eps_alpha "
+                                         "(1 <= eps_alpha < 2 for the two levels)",
+                                         default=None, ge=1.0, lt=3.0)
+    overlap_ratio: float = key("contact-ratio: overlap ratio eps_beta of a helical pair "
+                               "(0: spur; the load then moves along inclined contact lines)",
+                               default=0.0, ge=0.0, lt=10.0)
+    smoothing: float = key("contact-ratio, iso6336 (spur): width of the ramp that replaces "
+                           "each step, as a fraction of a mesh cycle", default=0.0, ge=0.0,
+                           lt=1.0)
+    values_N_per_m: tuple[float, ...] = key("table: stiffness at equal steps over one mesh "
+                                            "cycle, from the pair's loaded tooth contact "
+                                            "analysis", unit="N/m", default=())
+    orders: tuple[int, ...] = key("harmonics: mesh orders n (1: once per tooth mesh)",
+                                  default=())
+    amplitudes_N_per_m: tuple[float, ...] = key("harmonics: amplitude of each order",
+                                                unit="N/m", default=())
+    phases_deg: tuple[float, ...] = key("harmonics: phase of each order", unit="deg",
+                                        default=())
+    face_width_m: Optional[float] = key("iso6336: face width b", unit="m", default=None,
+                                        gt=0.0, plausible=(1e-4, 2.0))
+    profile_shifts: tuple[float, ...] = key("iso6336: profile shift coefficients x1, x2",
+                                            default=(0.0, 0.0))
+    blank_factor: float = key("iso6336: gear blank factor C_R (1: solid discs)", default=1.0,
+                              gt=0.0, le=1.0)
+    tip_diameters_m: Optional[tuple[float, ...]] = key(
+        "iso6336: tip diameters (default d + 2 m_n (1 + x))", unit="m", default=None)
+    center_distance_m: Optional[float] = key("iso6336: centre distance (default from the "
+                                             "profile shifts)", unit="m", default=None, gt=0.0)
+
+    def _check(self, path, file):
+        if self.kind == "contact-ratio":
+            for name in ("single_N_per_m", "double_N_per_m", "contact_ratio"):
+                if getattr(self, name) is None:
+                    _err(file, path, name, "a value with kind = 'contact-ratio'; this key "
+                         "is required")
+            if self.overlap_ratio > 0.0 and self.smoothing > 0.0:
+                _err(file, path, "smoothing", "0 with overlap_ratio > 0 (a helical mesh "
+                     "varies continuously already)", self.smoothing)
+        if self.kind == "table" and len(self.values_N_per_m) < 2:
+            _err(file, path, "values_N_per_m", "2 values or more over one mesh cycle with "
+                 "kind = 'table'", self.values_N_per_m)
+        if self.kind == "table" and min(self.values_N_per_m) <= 0.0:
+            _err(file, path, "values_N_per_m", "stiffnesses > 0", self.values_N_per_m)
+        if self.kind == "harmonics":
+            _check_harmonics(self, "amplitudes_N_per_m", path, file)
+        if self.kind == "iso6336" and self.face_width_m is None:
+            _err(file, path, "face_width_m", "the face width with kind = 'iso6336'; this key "
+                 "is required")
+        for name in ("profile_shifts", "tip_diameters_m"):
+            value = getattr(self, name)
+            if value is not None and len(value) != 2:
+                _err(file, path, name, "2 values (pinion, gear)", value)
+
+
+def _check_harmonics(spec, amplitudes: str, path, file):
+    n = len(spec.orders)
+    if n == 0:
+        _err(file, path, "orders", "one or more mesh orders with kind = 'harmonics'")
+    if any(o < 1 for o in spec.orders):
+        _err(file, path, "orders", "positive whole mesh orders", spec.orders)
+    for name in (amplitudes, "phases_deg"):
+        if len(getattr(spec, name)) not in ((n, 0) if name == "phases_deg" else (n,)):
+            _err(file, path, name, f"{n} values, one per order", getattr(spec, name))
+
+
+@dataclass(frozen=True)
+class TransmissionErrorSpec:
+    kind: str = key("static transmission error e along the pitch circle, added to S as a "
+                    "pitch error: 'none'; 'table': values over one mesh cycle; 'harmonics': "
+                    "cosines of the mesh orders", default="none",
+                    choices=("none", "table", "harmonics"))
+    values_m: tuple[float, ...] = key("table: e at equal steps over one mesh cycle", unit="m",
+                                      default=())
+    orders: tuple[int, ...] = key("harmonics: mesh orders n", default=())
+    amplitudes_m: tuple[float, ...] = key("harmonics: amplitude of each order", unit="m",
+                                          default=())
+    phases_deg: tuple[float, ...] = key("harmonics: phase of each order", unit="deg",
+                                        default=())
+
+    def _check(self, path, file):
+        if self.kind == "table" and len(self.values_m) < 2:
+            _err(file, path, "values_m", "2 values or more over one mesh cycle with "
+                 "kind = 'table'", self.values_m)
+        if self.kind == "harmonics":
+            _check_harmonics(self, "amplitudes_m", path, file)
+
+
+@dataclass(frozen=True)
 class GearSpec:
     name: str = key("name of the gear mesh")
     pinion: GearMemberSpec = key("the driving member")
     gear: GearMemberSpec = key("the driven member")
     module_m: float = key("module", unit="m", gt=0.0, plausible=(1e-4, 0.05))
-    contact_stiffness_N_per_m: float = key("contact spring k of the tooth pair (paper Eq. 9)",
-                                           unit="N/m", gt=0.0, plausible=(1e3, 1e12))
     backlash_m: float = key("initial backlash B0 on the pitch circle", unit="m", ge=0.0,
                             plausible=(1e-6, 2e-3))
-    type: str = key("'spur' (parallel axes) or 'bevel' (straight bevel, intersecting axes)",
-                    default="bevel", choices=("spur", "bevel"))
-    pressure_angle_deg: float = key("pressure angle alpha", unit="deg", default=20.0,
-                                    ge=0.0, lt=45.0)
+    contact_stiffness_N_per_m: Optional[float] = key(
+        "contact spring k of the tooth pair (paper Eq. 9); with mesh_stiffness.kind = "
+        "'harmonics' their mean; not with the other varying kinds", unit="N/m", default=None,
+        gt=0.0, plausible=(1e3, 1e12))
+    type: str = key("'spur' (parallel axes), 'helical' (parallel axes, helix_angle_deg) or "
+                    "'bevel' (straight bevel, intersecting axes)", default="bevel",
+                    choices=("spur", "helical", "bevel"))
+    pressure_angle_deg: float = key("pressure angle alpha (a helical pair's normal one)",
+                                    unit="deg", default=20.0, ge=0.0, lt=45.0)
+    helix_angle_deg: float = key("helical: helix angle beta on the pitch cylinder (> 0: the "
+                                 "forward flank's load pushes the gear along the pinion "
+                                 "shaft's direction, < 0 the other way); module_m is then "
+                                 "the normal module", unit="deg", default=0.0, gt=-60.0,
+                                 lt=60.0)
+    mesh_stiffness: MeshStiffnessSpec = key("the mesh stiffness along the mesh cycle",
+                                            default=MeshStiffnessSpec())
+    transmission_error: TransmissionErrorSpec = key("the static transmission error",
+                                                    default=TransmissionErrorSpec())
     contact_damping_N_s_per_m: float = key("contact damping C_g (paper Eq. 10); the total "
                                            "force never pulls", unit="N s/m", default=0.0, ge=0.0)
     contact_law: str = key(
@@ -190,6 +304,26 @@ class GearSpec:
         if self.pinion.shaft == self.gear.shaft:
             _err(file, path, "gear.shaft", "a shaft other than the pinion's", self.gear.shaft)
         self._check_contact_law(path, file)
+        self._check_mesh(path, file)
+
+    def _check_mesh(self, path, file):
+        """The stiffness comes from contact_stiffness_N_per_m (constant, harmonics) or from
+        the mesh_stiffness table alone; a helix angle belongs to a helical pair; ISO 6336-1
+        is for spur and helical pairs."""
+        kind = self.mesh_stiffness.kind
+        if kind in ("constant", "harmonics") and self.contact_stiffness_N_per_m is None:
+            _err(file, path, "contact_stiffness_N_per_m", "a value (the contact spring"
+                 + (", the mean of the harmonics" if kind == "harmonics" else "")
+                 + "); this key is required")
+        if kind not in ("constant", "harmonics") and self.contact_stiffness_N_per_m is not None:
+            _err(file, path, "contact_stiffness_N_per_m", "no value with mesh_stiffness.kind "
+                 f"= '{kind}', which gives the stiffness", self.contact_stiffness_N_per_m)
+        if self.helix_angle_deg != 0.0 and self.type != "helical":
+            _err(file, path, "helix_angle_deg", "0 for a 'spur' or 'bevel' pair (type = "
+                 "'helical' has a helix)", self.helix_angle_deg)
+        if kind == "iso6336" and self.type == "bevel":
+            _err(file, f"{path}.mesh_stiffness", "kind", "'contact-ratio' or another kind for "
+                 "a bevel pair (ISO 6336-1 method B is for spur and helical pairs)", kind)
 
     def _check_contact_law(self, path, file):
         """restitution and its speed belong to the hunt-crossley law, which needs both and

@@ -36,9 +36,14 @@ def perturbed(scene: Scene, factors: dict) -> Scene:
                                                     or scene.motor.stall_torque_Nm is None):
         raise GearsInputError(f"{scene.source}: motor.stall_torque_Nm: expected a motor "
                               "with a linear law to perturb")
-    g = scene.gears[0]
-    gears = (dataclasses.replace(g, contact_stiffness_N_per_m=g.contact_stiffness_N_per_m
-                                 * factors.get("contact_stiffness", 1.0)),) + scene.gears[1:]
+    g, gears = scene.gears[0], scene.gears
+    if factors.get("contact_stiffness", 1.0) != 1.0:
+        if g.contact_stiffness_N_per_m is None:
+            raise GearsInputError(f"{scene.source}: gears[0].contact_stiffness_N_per_m: "
+                                  "expected a contact spring to perturb (its mesh_stiffness "
+                                  f"is '{g.mesh_stiffness.kind}')")
+        gears = (dataclasses.replace(g, contact_stiffness_N_per_m=g.contact_stiffness_N_per_m
+                                     * factors["contact_stiffness"]),) + scene.gears[1:]
     losses = tuple(dataclasses.replace(l, coefficient_Nm_s2_per_rad2=l.coefficient_Nm_s2_per_rad2
                                        * factors.get("fan_loss", 1.0))
                    if l.name == "fan" and l.kind == "quadratic" else l for l in scene.losses)

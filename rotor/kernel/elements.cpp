@@ -54,6 +54,66 @@ struct PitchError {
   }
 };
 
+// A periodic function of the mesh phase (rotor/mesh.py MeshFunction), with its
+// arithmetic: the value and its slope per mesh cycle at phi in [0, 1).
+struct MeshFunction {
+  int kind = GK_MESH_CONSTANT;
+  const double *table = nullptr;
+  int32_t n = 0;
+  double mean = 0.0, single = 0.0, dbl = 0.0, ratio = 1.0, overlap = 0.0, smoothing = 0.0;
+  // lines_in_contact's _box: [0, width) periodic, averaged over `smoothing` cycles
+  static double box(double phi, double width, double smoothing) {
+    if (smoothing <= 0.0) return phi < width ? 1.0 : 0.0;
+    const double lo = phi - 0.5 * smoothing, hi = phi + 0.5 * smoothing;
+    double covered = 0.0;
+    for (double j : {-1.0, 0.0, 1.0})
+      covered += std::max(0.0, std::min(hi, j + width) - std::max(lo, j));
+    return covered / smoothing;
+  }
+  double lines(double phi) const {       // mesh.py lines_in_contact
+    if (overlap <= 0.0) {
+      const double whole = std::floor(ratio);
+      return whole + box(phi, ratio - whole, smoothing);
+    }
+    double total = 0.0;
+    for (int j = 0; j < ratio + overlap + 1.0; ++j) {
+      const double u = phi + (double)j;
+      total += std::max(0.0, std::min(u, ratio) - std::max(u - overlap, 0.0));
+    }
+    return total / overlap;
+  }
+  void eval(double phi, double &value, double &slope) const {
+    slope = 0.0;
+    if (kind == GK_MESH_CONSTANT) { value = mean; return; }
+    if (kind == GK_MESH_HARMONICS) {
+      value = mean;
+      for (int32_t h = 0; h < n; ++h) {
+        const double order = table[3 * h], amp = table[3 * h + 1], psi = table[3 * h + 2];
+        const double arg = TWO_PI * order * phi + psi;
+        value += amp * std::cos(arg);
+        slope -= amp * TWO_PI * order * std::sin(arg);
+      }
+      return;
+    }
+    if (kind == GK_MESH_TABLE) {
+      const double x = phi * (double)n;
+      const double ix = std::trunc(x);
+      const int64_t k = ((int64_t)ix) % n;
+      const double c0 = table[k], c1 = table[(k + 1) % n];
+      value = c0 + (x - ix) * (c1 - c0);
+      slope = (c1 - c0) * (double)n;
+      return;
+    }
+    value = single + (dbl - single) * (lines(phi) - 1.0);
+  }
+};
+
+// mesh.py mesh_phase: x - floor(x), x = teeth theta / 2 pi
+inline double mesh_phase(int32_t teeth, double theta) {
+  const double x = (double)teeth * theta / TWO_PI;
+  return x - std::floor(x);
+}
+
 // The motor torque T_m(t, omega) [N m] (rotor/elements.py Motor.torque).
 struct MotorLaw {
   int law = GK_MOTOR_LINEAR;     // T_s (1 - omega / omega_0), or GK_MOTOR_TABLE
@@ -274,7 +334,7 @@ class GearImpact final : public Element {
   void forces(double t, const double *q, const double *v, double *f_c, double *f_n,
               uint8_t *bits, Workspace &ws) const override;
   double potential(const double *q) const override;
-  int n_signals() const override { return 8; }
+  int n_signals() const override { return whine_ ? 10 : 8; }
   int signals(double t, const double *q, const double *v, const double *a, double *out,
               Workspace &ws) const override;
   void active_slots(const uint8_t *bits, std::vector<int32_t> &out) const override {
@@ -289,8 +349,18 @@ class GearImpact final : public Element {
   void switching(const double *q, const double *v, double *out, Workspace &ws) const override;
 
  private:
-  // E = E_p - E_g [m] and its slopes on theta_p and theta_g (GearImpact._errors)
+  // E = E_p - E_g (+ the transmission error) [m] and its slopes on theta_p and theta_g
+  // (GearImpact._errors)
   void errors(const double *q, double &E, double &sp, double &sg) const;
+  // k at the mesh position of q (GearImpact.mesh_stiffness) [N/m]
+  double stiffness(const double *q) const {
+    if (!varies_) return k_;
+    double k, dk;
+    stiffness_.eval(mesh_phase(teeth_, w_theta_p_.dot(q)), k, dk);
+    return k;
+  }
+  // the conservative spring force at d: k d without a varying stiffness, else k_ref d
+  double conservative(double spring, double dpen) const { return varies_ ? k_ * dpen : spring; }
   double penetration(int i, const double *q, double E) const {
     const double sign = i == 0 ? 1.0 : -1.0;
     return pen_[i].dot(q) + sign * E - B0_;
@@ -298,7 +368,7 @@ class GearImpact final : public Element {
   // flank i in contact (d > 0): its penetration gradient (into ws.grad, on the union of
   // its rows), the spring force k d and the no-pull total max(W, 0) [N]
   void load(int i, double dpen, const double *v, double E_slope_p, double E_slope_g,
-            Workspace &ws, double &spring, double &total) const;
+            double k, Workspace &ws, double &spring, double &total) const;
   // W, the load before the clamp [N], from k d [N] and d' [m/s] (GearImpact._unclamped)
   double unclamped(double spring, double rate) const {
     return hunt_crossley_ ? spring + spring * (alpha_ * rate) : spring + c_ * rate;
@@ -306,10 +376,13 @@ class GearImpact final : public Element {
   Row pen_[2], force_[2], w_S_, w_theta_p_, w_theta_g_;
   Union flank_[2];           // columns: 0 penetration, 1 w_theta_p, 2 w_theta_g, 3 force
   PitchError ep_, eg_;
-  double k_, c_, B0_, sigma_g_;   // [N/m], [N s/m], [m], +-1
+  double k_, c_, B0_, sigma_g_;   // [N/m] (k_ref when it varies), [N s/m], [m], +-1
   bool hunt_crossley_;
   double alpha_;                  // [s/m]
   int32_t slot_[2];
+  int32_t teeth_;                 // the pinion's: the mesh phase
+  bool varies_, has_ste_, whine_; // a varying stiffness, a transmission error, 10 signals
+  MeshFunction stiffness_, ste_;
 };
 
 GearImpact::GearImpact(const gk_gear &rec, BuildContext &ctx)
@@ -334,6 +407,25 @@ GearImpact::GearImpact(const gk_gear &rec, BuildContext &ctx)
   eg_.n = rec.gear_error_n;
   eg_.e = rec.gear_error_e;
   eg_.phase = rec.gear_error_phase;
+  teeth_ = rec.teeth_p;
+  whine_ = rec.whine != 0;
+  auto mesh_function = [&](MeshFunction &f, int kind, int32_t table, int32_t n, double mean,
+                           double single, double dbl, double ratio, double overlap,
+                           double smoothing) {
+    if (kind < GK_MESH_CONSTANT || kind > GK_MESH_HARMONICS)
+      throw Refusal("unknown mesh function kind " + std::to_string(kind));
+    if (kind == GK_MESH_TABLE && n < 2) throw Refusal("a mesh table needs 2 values or more");
+    f.kind = kind; f.table = sp.dpool + table; f.n = n; f.mean = mean; f.single = single;
+    f.dbl = dbl; f.ratio = ratio; f.overlap = overlap; f.smoothing = smoothing;
+  };
+  mesh_function(stiffness_, rec.stiffness_kind, rec.stiffness_table, rec.stiffness_n,
+                rec.stiffness_mean, rec.stiffness_single, rec.stiffness_double,
+                rec.stiffness_ratio, rec.stiffness_overlap, rec.stiffness_smoothing);
+  mesh_function(ste_, rec.ste_kind, rec.ste_table, rec.ste_n, rec.ste_mean, rec.ste_single,
+                rec.ste_double, rec.ste_ratio, rec.ste_overlap, rec.ste_smoothing);
+  varies_ = stiffness_.kind != GK_MESH_CONSTANT;
+  has_ste_ = ste_.kind != GK_MESH_CONSTANT;
+  if ((varies_ || has_ste_) && teeth_ < 1) throw Refusal("a varying mesh needs the teeth");
   for (int i = 0; i < 2; ++i) {
     flank_[i].build({pen_[i], w_theta_p_, w_theta_g_, force_[i]});
     ctx.widest_union = std::max(ctx.widest_union, flank_[i].idx.size());
@@ -346,14 +438,22 @@ GearImpact::GearImpact(const gk_gear &rec, BuildContext &ctx)
 
 void GearImpact::errors(const double *q, double &E, double &sp, double &sg) const {
   double Ep, dEp, Eg, dEg;
-  ep_.eval(w_theta_p_.dot(q), Ep, dEp);
+  const double theta_p = w_theta_p_.dot(q);
+  ep_.eval(theta_p, Ep, dEp);
   eg_.eval(sigma_g_ * w_theta_g_.dot(q), Eg, dEg);
-  E = Ep - Eg;
-  sp = dEp;
+  if (has_ste_) {
+    double e, de;
+    ste_.eval(mesh_phase(teeth_, theta_p), e, de);
+    E = Ep - Eg + e;
+    sp = dEp + de * (double)teeth_ / TWO_PI;
+  } else {
+    E = Ep - Eg;
+    sp = dEp;
+  }
   sg = -sigma_g_ * dEg;
 }
 
-void GearImpact::load(int i, double dpen, const double *v, double sp, double sg,
+void GearImpact::load(int i, double dpen, const double *v, double sp, double sg, double k,
                       Workspace &ws, double &spring, double &total) const {
   const double sign = i == 0 ? 1.0 : -1.0;
   const Union &u = flank_[i];
@@ -372,7 +472,7 @@ void GearImpact::load(int i, double dpen, const double *v, double sp, double sg,
     for (size_t kk = 0; kk < m; ++kk) g[u.idx[kk]] = grad[kk];
     gv = blas_dot(ws.n, g, v);
   }
-  spring = k_ * dpen;
+  spring = k * dpen;
   total = std::max(unclamped(spring, gv), 0.0);
   ws.grad_dot_v = gv;
 }
@@ -381,19 +481,21 @@ void GearImpact::forces(double t, const double *q, const double *v, double *f_c,
                         double *f_n, uint8_t *bits, Workspace &ws) const {
   double E, sp, sg;
   errors(q, E, sp, sg);
+  const double k = stiffness(q);
   for (int i = 0; i < 2; ++i) {
     double dpen = penetration(i, q, E);
     bits[state_off + i] = 0;
     if (dpen <= 0.0) continue;
     double spring, total;
-    load(i, dpen, v, sp, sg, ws, spring, total);
+    load(i, dpen, v, sp, sg, k, ws, spring, total);
+    const double cons = conservative(spring, dpen);
     const Union &u = flank_[i];
     const double *wf = u.cols[3].data(), *grad = ws.grad.data();
-    // The load acts at the pitch point along m (wf); -spring * grad has the potential
-    // k d^2 / 2, the rest is non-conservative (gear.py evaluate).
+    // The load acts at the pitch point along m (wf); -k_ref d grad has the potential
+    // k_ref d^2 / 2, the rest is non-conservative (gear.py evaluate).
     for (size_t kk = 0; kk < u.idx.size(); ++kk) {
-      f_c[u.idx[kk]] -= spring * grad[kk];
-      f_n[u.idx[kk]] -= total * wf[kk] - spring * grad[kk];
+      f_c[u.idx[kk]] -= cons * grad[kk];
+      f_n[u.idx[kk]] -= total * wf[kk] - cons * grad[kk];
     }
     bits[state_off + i] = total > 0.0;
   }
@@ -411,22 +513,24 @@ void GearImpact::forces_held(double t, const double *q, const double *v, double 
   }
   double E, sp, sg;
   errors(q, E, sp, sg);
+  const double k = stiffness(q);
   for (int i = 0; i < 2; ++i) {
     const bool on = mode[state_off + i] > 0;
     bits[state_off + i] = on;
     double dpen = penetration(i, q, E);
     if (!on && dpen <= 0.0) continue;
     double spring, total;
-    load(i, dpen, v, sp, sg, ws, spring, total);
+    load(i, dpen, v, sp, sg, k, ws, spring, total);
     const double W = unclamped(spring, ws.grad_dot_v);
+    const double cons = conservative(spring, dpen);
     const Union &u = flank_[i];
     const double *wf = u.cols[3].data(), *grad = ws.grad.data();
     for (size_t kk = 0; kk < u.idx.size(); ++kk) {
-      f_c[u.idx[kk]] -= spring * grad[kk];
+      f_c[u.idx[kk]] -= cons * grad[kk];
       if (on)
-        f_n[u.idx[kk]] -= W * wf[kk] - spring * grad[kk];
+        f_n[u.idx[kk]] -= W * wf[kk] - cons * grad[kk];
       else
-        f_n[u.idx[kk]] += spring * grad[kk];
+        f_n[u.idx[kk]] += cons * grad[kk];
     }
   }
 }
@@ -441,7 +545,7 @@ bool GearImpact::surface(int i, const double *q, const double *v, double &g, dou
   errors(q, E, sp, sg);
   double dpen = penetration(i, q, E);
   double spring, total;
-  load(i, dpen, v, sp, sg, ws, spring, total);
+  load(i, dpen, v, sp, sg, stiffness(q), ws, spring, total);
   const Union &u = flank_[i];
   const double *wf = u.cols[3].data(), *grad = ws.grad.data();
   std::fill(w, w + ws.n, 0.0);
@@ -464,10 +568,11 @@ void GearImpact::switching(const double *q, const double *v, double *out,
   double E, sp, sg;
   errors(q, E, sp, sg);
   const double scale = std::max(k_, 1.0);
+  const double k = stiffness(q);
   for (int i = 0; i < 2; ++i) {
     const double dpen = penetration(i, q, E);
     double spring, total;
-    load(i, dpen, v, sp, sg, ws, spring, total);
+    load(i, dpen, v, sp, sg, k, ws, spring, total);
     out[i] = std::min(scale * dpen, unclamped(spring, ws.grad_dot_v));
   }
 }
@@ -487,7 +592,8 @@ int GearImpact::signals(double t, const double *q, const double *v, const double
                         double *out, Workspace &ws) const {
   double E, sp, sg;
   errors(q, E, sp, sg);
-  double S = w_S_.dot(q) + E;
+  const double S_kin = w_S_.dot(q), k = stiffness(q);
+  double S = S_kin + E;
   double Bf = S - (pen_[0].dot(q) + E - B0_);
   double Br = -S - (pen_[1].dot(q) - E - B0_);
   double tot[2] = {0, 0}, damp[2] = {0, 0};
@@ -495,7 +601,7 @@ int GearImpact::signals(double t, const double *q, const double *v, const double
     double dpen = penetration(i, q, E);
     if (dpen <= 0.0) continue;
     double spring, total;
-    load(i, dpen, v, sp, sg, ws, spring, total);
+    load(i, dpen, v, sp, sg, k, ws, spring, total);
     tot[i] = total;
     damp[i] = total - spring;
   }
@@ -508,7 +614,10 @@ int GearImpact::signals(double t, const double *q, const double *v, const double
   out[5] = state;                  // _contact_state
   out[6] = w_theta_p_.dot(a);      // _pinion_accel_rad_per_s2
   out[7] = w_theta_g_.dot(a);      // _gear_accel_rad_per_s2
-  return 8;
+  if (!whine_) return 8;
+  out[8] = k;                      // _mesh_stiffness_N_per_m
+  out[9] = S_kin;                  // _dte_m: S without the errors
+  return 10;
 }
 
 }  // namespace

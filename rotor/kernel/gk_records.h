@@ -58,6 +58,21 @@
   F(double, member##_error_e)      /* amplitude e [m] (paper, sinusoid) */ \
   F(double, member##_error_phase)  /* phase [rad] (sinusoid) */
 
+/* A periodic function of a mesh's phase phi in [0, 1) (rotor/mesh.py MeshFunction): the
+ * mesh stiffness [N/m] or the static transmission error [m]. */
+#define GK_MESH_FUNCTION_FIELDS(F, f) \
+  F(int32_t, f##_kind)      /* GK_MESH_CONSTANT (does not vary), _CONTACT_RATIO, _TABLE, */ \
+                            /* _HARMONICS */ \
+  F(int32_t, f##_table)     /* dpool offset: _TABLE's n values over one cycle; _HARMONICS' */ \
+                            /* n triples (order, amplitude, phase [rad]) */ \
+  F(int32_t, f##_n)         /* table values, or harmonics */ \
+  F(double, f##_mean)       /* _HARMONICS: the mean */ \
+  F(double, f##_single)     /* _CONTACT_RATIO: one pair's value */ \
+  F(double, f##_double)     /* two pairs' value */ \
+  F(double, f##_ratio)      /* transverse contact ratio eps_a */ \
+  F(double, f##_overlap)    /* overlap ratio eps_b (0: spur) */ \
+  F(double, f##_smoothing)  /* ramp width [cycles] (spur) */
+
 /* -------------------------------------------------------------------- the elements */
 
 /* Disk unbalance (rotor/elements.py _Unbalance): f_n += m e omega^2 (cos(theta) w2 +
@@ -110,8 +125,10 @@
 /* The gear impact element (rotor/gear.py GearImpact): per flank a penetration
  * d = pen . q +- E - B0 and, while d > 0, the no-pull load f = max(W, 0) along the flank's
  * force row, W = k d + c d' (GK_CONTACT_PAPER) or k d (1 + alpha d')
- * (GK_CONTACT_HUNT_CROSSLEY); two discrete-state bits and two tangent slots (forward,
- * reverse). Its signals are GearImpact.signals's eight. */
+ * (GK_CONTACT_HUNT_CROSSLEY), k the mesh stiffness at the mesh phase (k_ref, the field k,
+ * when it does not vary); E includes the transmission error; two discrete-state bits and
+ * two tangent slots (forward, reverse). Its signals are GearImpact.signals's eight, ten
+ * with `whine`. */
 #define GK_GEAR_FIELDS(F) \
   F(int32_t, pen_forward)   /* row: forward flank's penetration without E and B0 [m] */ \
   F(int32_t, pen_reverse)   /* row: reverse flank's [m] */ \
@@ -123,11 +140,16 @@
   F(int32_t, law)           /* GK_CONTACT_PAPER or GK_CONTACT_HUNT_CROSSLEY */ \
   GK_PITCH_ERROR_FIELDS(F, pinion) \
   GK_PITCH_ERROR_FIELDS(F, gear) \
-  F(double, k)              /* contact stiffness [N/m] */ \
+  F(double, k)              /* contact stiffness, or its mean k_ref [N/m] */ \
   F(double, c)              /* contact damping C_g [N s/m] (GK_CONTACT_PAPER) */ \
   F(double, alpha)          /* Hunt-Crossley damping alpha [s/m] (0 for the paper's law) */ \
   F(double, B0)             /* initial backlash [m] */ \
-  F(double, sigma_g)        /* +-1: the gear's sense of rotation that meshes */
+  F(double, sigma_g)        /* +-1: the gear's sense of rotation that meshes */ \
+  F(int32_t, teeth_p)       /* pinion teeth: phi = frac(teeth_p theta_p / 2 pi) */ \
+  F(int32_t, whine)         /* 1: the mesh stiffness varies or an error excites it: its */ \
+                            /* stiffness and DTE are signals too */ \
+  GK_MESH_FUNCTION_FIELDS(F, stiffness) \
+  GK_MESH_FUNCTION_FIELDS(F, ste)
 
 /* code, NAME (enum GK_<NAME>), name (struct gk_<name>), fields */
 #define GK_ELEMENT_RECORDS(R) \
@@ -187,6 +209,7 @@
   C(PITCH_NONE, 0) C(PITCH_PAPER, 1) C(PITCH_SINUSOID, 2) C(PITCH_TABLE, 3) \
   C(MOTOR_LINEAR, 0) C(MOTOR_TABLE, 1) \
   C(CONTACT_PAPER, 0) C(CONTACT_HUNT_CROSSLEY, 1) \
+  C(MESH_CONSTANT, 0) C(MESH_CONTACT_RATIO, 1) C(MESH_TABLE, 2) C(MESH_HARMONICS, 3) \
   C(DISPLACEMENT, 0) C(VELOCITY, 1) C(ACCELERATION, 2)
 
 /* ----------------------------------------------------------------- the generated code */

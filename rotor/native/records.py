@@ -41,6 +41,13 @@ MOTOR_LAW = [("law", I32), ("table", I32), ("n_table", I32), ("pulsating", I32),
              ("T_s", F64), ("omega_0", F64), ("f_mains", F64), ("t_on", F64)]
 
 
+def mesh_function_fields(f: str) -> list:
+    """GK_MESH_FUNCTION_FIELDS(F, f)."""
+    return [(f"{f}_kind", I32), (f"{f}_table", I32), (f"{f}_n", I32), (f"{f}_mean", F64),
+            (f"{f}_single", F64), (f"{f}_double", F64), (f"{f}_ratio", F64),
+            (f"{f}_overlap", F64), (f"{f}_smoothing", F64)]
+
+
 def pitch_error_fields(member: str) -> list:
     return [(f"{member}_error_kind", I32), (f"{member}_error_table", I32),
             (f"{member}_error_n", I32), (f"{member}_error_e", F64),
@@ -63,7 +70,9 @@ ELEMENTS = {r.name: r for r in (
              ("force_reverse", I32), ("w_S", I32), ("w_theta_p", I32), ("w_theta_g", I32),
              ("law", I32)]
             + pitch_error_fields("pinion") + pitch_error_fields("gear")
-            + [("k", F64), ("c", F64), ("alpha", F64), ("B0", F64), ("sigma_g", F64)],
+            + [("k", F64), ("c", F64), ("alpha", F64), ("B0", F64), ("sigma_g", F64),
+               ("teeth_p", I32), ("whine", I32)]
+            + mesh_function_fields("stiffness") + mesh_function_fields("ste"),
             tangent_slots=2),
 )}
 
@@ -81,6 +90,7 @@ SIGNALS = {r.name: r for r in (
 CONSTANTS = {"PITCH_NONE": 0, "PITCH_PAPER": 1, "PITCH_SINUSOID": 2, "PITCH_TABLE": 3,
              "MOTOR_LINEAR": 0, "MOTOR_TABLE": 1,
              "CONTACT_PAPER": 0, "CONTACT_HUNT_CROSSLEY": 1,
+             "MESH_CONSTANT": 0, "MESH_CONTACT_RATIO": 1, "MESH_TABLE": 2, "MESH_HARMONICS": 3,
              "DISPLACEMENT": 0, "VELOCITY": 1, "ACCELERATION": 2}
 QUANTITIES = {"displacement": CONSTANTS["DISPLACEMENT"], "velocity": CONSTANTS["VELOCITY"],
               "acceleration": CONSTANTS["ACCELERATION"]}
