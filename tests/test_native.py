@@ -315,6 +315,47 @@ def test_pitch_error_tables_damped_contact_and_motor_table_match_python(engine):
             assert np.any(py.signals["mesh_damping_force_N"] != 0.0)
 
 
+@pytest.mark.parametrize("engine", ENGINES)
+def test_varying_mesh_stiffness_and_transmission_error_match_python(engine):
+    """gear-pair with its mesh stiffness along the mesh cycle (rotor/mesh.py): the
+    contact-ratio model with ramps, harmonics with a harmonic transmission error, a table
+    with a table error; 60 ms each through the first impacts. Both engines record the mesh
+    stiffness and the DTE too."""
+    from coupling.scene.spec import MeshStiffnessSpec, TransmissionErrorSpec
+
+    base = load_scene("gear-pair")
+    g = base.gears[0]
+    k = g.contact_stiffness_N_per_m
+    phase = 2 * np.pi * np.arange(16) / 16
+    variants = [
+        dataclasses.replace(g, contact_stiffness_N_per_m=None, mesh_stiffness=MeshStiffnessSpec(
+            kind="contact-ratio", single_N_per_m=0.8 * k, double_N_per_m=1.5 * k,
+            contact_ratio=1.6, smoothing=0.1)),
+        dataclasses.replace(g, mesh_stiffness=MeshStiffnessSpec(
+            kind="harmonics", orders=(1, 2), amplitudes_N_per_m=(0.2 * k, 0.05 * k),
+            phases_deg=(0.0, 30.0)), transmission_error=TransmissionErrorSpec(
+            kind="harmonics", orders=(1,), amplitudes_m=(5e-6,))),
+        dataclasses.replace(g, contact_stiffness_N_per_m=None, mesh_stiffness=MeshStiffnessSpec(
+            kind="table", values_N_per_m=tuple(k * (1 + 0.3 * np.cos(phase)))),
+            transmission_error=TransmissionErrorSpec(kind="table",
+                                                     values_m=tuple(3e-6 * np.sin(phase))))]
+    for gear in variants:
+        scene = short(dataclasses.replace(base, gears=(gear,)), 0.06)
+        (py, ps), (nat, ns) = both(scene, engine=engine)
+        assert_same_run(py, ps, nat, ns)
+        stiffness = py.signals["mesh_mesh_stiffness_N_per_m"]
+        assert np.ptp(stiffness) > 0.1 * k and "mesh_dte_m" in nat.signals
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_helical_pair_at_constant_speed_matches_python(engine):
+    """The built-in helical-pair scene (ISO 6336-1 stiffness with the overlap ratio's
+    contact lines, axial tooth forces on locating bearings), 20 ms."""
+    (py, ps), (nat, ns) = both(short(load_scene("helical-pair"), 0.02), engine=engine)
+    assert_same_run(py, ps, nat, ns)
+    assert np.abs(py.signals["bearing_pinion-locating_axial_N"]).max() > 50.0
+
+
 def _failing(scene, modes=None, engine="python"):
     with pytest.raises(GearsRunError) as info:
         simulate(scene, modes=modes, engine=engine)
@@ -525,3 +566,7 @@ def test_gears_bench_quick_writes_the_figures(tmp_path):
     assert "| newmark-events |" in table and "| newmark/aitken |" in table
     for name in couplings:
         assert runs[name]["status"] == "failed" or runs[name]["exchanges_per_step"] > 1, name
+    # The contact-ratio mesh stiffness against the constant spring, on the same start-up.
+    ms = report["mesh_stiffness"]
+    assert set(ms["runs"]) == {"constant", "contact-ratio"} and ms["cost_ratio"] > 0
+    assert "| contact ratio (grinder-whine's) |" in table

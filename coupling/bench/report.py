@@ -96,6 +96,18 @@ def markdown(r: dict) -> str:
                          + (f" (<= {target:g})" if target is not None else "") +
                          f" | {row['iterations_per_step']:.2f} | {row['events_per_step']:.4f} | "
                          + (f"{exchanges:.2f}" if exchanges else "-") + " |")
+    if "mesh_stiffness" in r:
+        ms = r["mesh_stiffness"]
+        c, v = ms["runs"]["constant"], ms["runs"]["contact-ratio"]
+        lines += ["", f"The mesh stiffness along the mesh cycle (the same start-up, "
+                  f"{ms['t_end_s']:g} s at dt = {ms['dt_s']:g} s, newmark, native):", "",
+                  "| mesh stiffness | wall [s] | us/step | iterations/step | cost (bound) |",
+                  "|---|---|---|---|---|",
+                  f"| constant (the paper's) | {c['wall_s']:.2f} | {c['us_per_step']:.2f} | "
+                  f"{c['iterations_per_step']:.2f} | 1 |",
+                  f"| contact ratio (grinder-whine's) | {v['wall_s']:.2f} | "
+                  f"{v['us_per_step']:.2f} | {v['iterations_per_step']:.2f} | "
+                  f"{ms['cost_ratio']:.3f} (<= {ms['target']:g}) |"]
     sc = r["scaling"]
     lines += ["", f"Cost per step against the model's size ({sc['window_s'] * 1e3:g} ms from "
               f"rest at dt = {sc['dt_s']:g} s):", "",

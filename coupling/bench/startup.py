@@ -36,6 +36,12 @@ def _child(spec: dict) -> dict:
         scene = dataclasses.replace(scene, housing=dataclasses.replace(
             scene.housing, coupling=spec["coupling"],
             residual_flexibility=spec.get("residual_flexibility", True)))
+    if spec.get("mesh_from"):
+        # the mesh stiffness of another scene's first mesh (grinder-whine's contact ratio)
+        source = load_scene(spec["mesh_from"]).gears[0]
+        scene = dataclasses.replace(scene, gears=(dataclasses.replace(
+            scene.gears[0], mesh_stiffness=source.mesh_stiffness,
+            contact_stiffness_N_per_m=source.contact_stiffness_N_per_m),) + scene.gears[1:])
     modes = read_modes(spec["modes"]) if spec["modes"] else \
         synthetic_housing(scene, spec["n_modes"])
     w0 = time.perf_counter()
@@ -154,6 +160,34 @@ def every_scheme(modes_file, dt: float, t_end: float, repeats: int, n_modes: int
             "located events" + (f", {exchanges:.2f} exchanges" if exchanges else "") +
             " per step")
     return out
+
+
+#: Issue 20's bound on the cost per step of a mesh stiffness that varies along the cycle,
+#: against the paper's constant spring.
+MESH_STIFFNESS_TARGET = 1.2
+
+
+def mesh_stiffness_cost(modes_file, dt: float, t_end: float, repeats: int, n_modes: int,
+                        say) -> dict:
+    """The coupled grinder's start-up with the contact-ratio mesh stiffness of grinder-whine
+    against the constant spring, both newmark on the native engine (medians of
+    ``repeats`` child runs): wall time [s], us per step and their ratio."""
+    spec = {"engine": "native", "dt": dt, "t_end": t_end, "modes": modes_file,
+            "n_modes": n_modes}
+    out = {}
+    for name, extra in (("constant", {}), ("contact-ratio", {"mesh_from": "grinder-whine"})):
+        runs = sorted((_in_child({**spec, **extra}) for _ in range(max(1, repeats))),
+                      key=lambda r: r["wall_s"])
+        med = runs[len(runs) // 2]
+        med["us_per_step"] = 1e6 * med["loop_s"] / med["steps"]
+        out[name] = med
+    ratio = out["contact-ratio"]["us_per_step"] / out["constant"]["us_per_step"]
+    say(f"    constant k: {out['constant']['us_per_step']:.2f} us/step; contact-ratio k: "
+        f"{out['contact-ratio']['us_per_step']:.2f} us/step ({ratio:.3f}x, bound "
+        f"{MESH_STIFFNESS_TARGET:g}x), {out['contact-ratio']['iterations_per_step']:.2f} "
+        "iterations/step")
+    return {"runs": out, "cost_ratio": ratio, "target": MESH_STIFFNESS_TARGET, "dt_s": dt,
+            "t_end_s": t_end}
 
 
 # -------------------------------------------------------------- 4: against Python

@@ -44,7 +44,7 @@ from coupling.bench.common import _short, synthetic_housing
 from coupling.bench.ladder import accuracy
 from coupling.bench.report import _cpu, markdown
 from coupling.bench.scaling import linear_rotor_bench, scaling
-from coupling.bench.startup import against_python, every_scheme, startup
+from coupling.bench.startup import against_python, every_scheme, mesh_stiffness_cost, startup
 from rotor import native
 
 
@@ -94,6 +94,9 @@ def run_bench(out: Path, repeats: int = 3, quick: bool = False, python_window_s:
     report["schemes"] = {"dt_s": dt_schemes, "t_end_s": t_end,
                          "runs": every_scheme(modes_file, dt_schemes, t_end, repeats,
                                               n_modes, say)}
+    say("gears bench: 3c. the mesh stiffness along the mesh cycle, the same start-up")
+    report["mesh_stiffness"] = mesh_stiffness_cost(modes_file, dt_schemes, t_end, repeats,
+                                                   n_modes, say)
     window = min(python_window_s, t_end) if not quick else 0.005
     say(f"gears bench: 4. native against Python on the first {window * 1e3:g} ms")
     vs = against_python(_short(scene, window, dt_rec), modes, window, repeats, say)

@@ -112,17 +112,23 @@ def mark_mesh_orders(ax, result, gears, window_s: float):
 
 def plot_housing_spectrum(result, sensor, window_s: float = 0.5, ax=None, gears=()):
     """Amplitude spectrum of the lateral housing acceleration over the last ``window_s`` s
-    (Hann window; amplitudes of the sinusoids [m/s^2]), the meshes' orders marked."""
+    (Hann window; amplitudes of the sinusoids [m/s^2], log scale), the meshes' orders
+    marked."""
     fig, ax = _axes(ax, f"Spectrum of the housing acceleration at {sensor} "
                         f"(last {window_s:g} s)")
     t = result.t
     sel = analysis_window(t, window_s)
+    top = 0.0
     for d, color in (("y", "k"), ("z", "tab:blue")):
         a = result.signals[f"housing_{sensor}_accel_{d}_m_per_s2"][sel]
         f, amp = amplitude_spectrum(t[sel], a)
-        ax.plot(f, amp, lw=0.7, color=color, label=d)
+        # a log scale: the whine lines sit decades below the impacts' resonances
+        ax.semilogy(f, np.maximum(amp, 1e-30), lw=0.7, color=color, label=d)
+        top = max(top, float(amp.max()) if len(amp) else 0.0)
     dt = float(np.median(np.diff(t[sel]))) if sel.sum() > 2 else 1.0
     ax.set_xlim(0, min(10000.0, 0.5 / dt))
+    if top > 0:
+        ax.set_ylim(top * 1e-5, top * 3)
     mark_mesh_orders(ax, result, gears, window_s)
     ax.set_xlabel("Frequency (Hz)")
     ax.set_ylabel("Amplitude (m/s$^2$)")

@@ -40,7 +40,7 @@ def mesh_frequency(result, gear: str, window_s: float) -> float:
     return abs(float(np.mean(speed[sel]))) * int(teeth) / (2 * math.pi)
 
 
-def order_amplitudes(f, amp, f_mesh: float, band: float = 0.02) -> dict:
+def order_amplitudes(f, amp, f_mesh: float, band: float = 0.01) -> dict:
     """{order: (its frequency [Hz], the largest amplitude within +-band of it, or None
     when the spectrum does not reach it)}."""
     out = {}
