@@ -4,8 +4,9 @@ Newmark step and exchange seat motion and bearing forces until the interface con
 
 One exchange (Dirichlet-Neumann):
 
-1. the rotor solves its step (Newton, as :class:`rotor.integrators.NewmarkStepper`) with
-   the seats held at the current guess of the housing's step increment Delta_H;
+1. the rotor (with the housing's massless DOFs) solves its step (Newton, as
+   :class:`rotor.integrators.NewmarkStepper`) with the housing's DOFs held at the current
+   guess of their step increment Delta_H;
 2. the bearing forces on the seats F_H follow from that rotor state;
 3. the housing solves its linear Newmark step under F_H alone (its own M, C, K:
    diagonal modal blocks, plus the seats' static corrections when they are modelled),
@@ -16,10 +17,12 @@ It stops when max|r| <= interface_rtol max|S Delta_H~| (or r is exactly zero). T
 guess is Delta_H + w r: w = 1 for the plain fixed point, and Aitken's dynamic factor
 w_k+1 = -w_k r_k . (r_k+1 - r_k) / |r_k+1 - r_k|^2, starting from w_0, for 'aitken'.
 
-The plain exchange contracts like k_b beta dt^2 / m_seat: stiff bearings on a light
-housing diverge, and the step fails with a message that says so (the loop in
-rotor.integrators.base may then halve the step). The condensed strategy, where the modal
-coordinates are DOFs of the rotor's own Newmark system, needs no exchange.
+The housing's side is its DOFs with mass (the modal coordinates); its massless
+static-correction DOFs (the residual flexibility) are solved with the rotor
+(rotor/partition.py). The plain exchange contracts like k_b beta dt^2 / m_seat: stiff
+bearings on a light housing diverge, and the step fails with a message that says so (the
+loop in rotor.integrators.base may then halve the step). The condensed strategy, where
+the modal coordinates are DOFs of the rotor's own Newmark system, needs no exchange.
 """
 from __future__ import annotations
 
@@ -58,8 +61,7 @@ class PartitionedStepper(NewmarkStepper):
         self.relaxation, self.interface_rtol = relaxation, interface_rtol
         self.max_interface_iterations, self.aitken_initial = max_interface_iterations, aitken_initial
         part = partition(model)
-        self.H = model.layout.extra_indices
-        self.R = np.arange(part.n_rotor)
+        self.H, self.R = part.housing, part.rotor
         self.Mb, self.Cb, self.Kb = part.Mb, part.Cb, part.Kb
         # What the rotor's bearings put on the housing rows of K and C (their springs and
         # dampers acting on the seats), without the housing's own block.

@@ -1,8 +1,10 @@
 """A housed model split into its rotor and its housing (the partitioned couplings of
 coupling/partitioned.py, in either engine; docs/numerics.md, "Rotor-housing coupling").
 
-The housing's DOFs are the model's extra DOFs, after the shafts' (layout.extra0 on): the
-rotor's rows R = 0..extra0-1, the housing's H = extra0..n-1.
+The housing's step solves for its DOFs with mass (the modal coordinates, H); the rotor's
+for all the others (R): the shafts' DOFs and the housing's massless ones, the residual
+flexibility's static corrections at the seats, which carry no inertia for the housing's
+step and couple to the modes only through springs.
 """
 from __future__ import annotations
 
@@ -16,16 +18,21 @@ class Partition:
     """The matrices a partitioned exchange works with, C-ordered (numpy's products with
     them are then dgemv 'T', which the native kernel's exact mode calls too).
 
-    n_rotor : the housing's first DOF (layout.extra0)
-    Mb, Cb, Kb : the housing's own M [kg], C [N s/m], K [N/m] (n_h x n_h, per modal
-        coordinate and seat DOF)
-    K_HX, C_HX : what the rotor's bearings put on the housing's rows of K and C
-        (n_h x n): their springs and dampers acting on the seats, the housing's block removed
+    rotor : the DOFs the rotor's step solves for [indices, ascending]: the shafts' and the
+        housing's massless ones (the residual flexibility's static-correction DOFs)
+    housing : the DOFs the housing's step solves for: its DOFs with mass (modal
+        coordinates) [indices, ascending]
+    Mb, Cb, Kb : the housing's own M [kg], C [N s/m], K [N/m] on its DOFs with mass
+        (n_h x n_h)
+    K_HX, C_HX : what the rotor's side puts on the housing's rows of K and C (n_h x n): the
+        bearings' springs and dampers acting on the seats, and the massless DOFs' coupling to
+        the modes; the housing's own block on H removed
     S : the seats' rows of the housing's DOFs (seat displacement [m] per coordinate,
         n_seat_rows x n_h), seat after seat
     """
 
-    n_rotor: int
+    rotor: np.ndarray
+    housing: np.ndarray
     Mb: np.ndarray
     Cb: np.ndarray
     Kb: np.ndarray
@@ -39,16 +46,24 @@ def partition(model) -> Partition:
     if model.block is None:
         raise ValueError("a partitioned coupling needs a model with a housing block")
     lay = model.layout
-    H = lay.extra_indices
-    b = model.block
-    Mb, Cb, Kb = (np.ascontiguousarray(np.asarray(x, float)) for x in (b.M, b.C, b.K))
+    extra = lay.extra_indices
+    # The housing's massless DOFs (its seats' static corrections) answer a bearing force at
+    # once: exchanged across the interface they make the plain exchange's factor k_b G_res,
+    # whatever dt, and Aitken's slow; solved with the rotor they are part of its spring in
+    # series with the bearing (docs/numerics.md, "Rotor-housing coupling").
+    M = np.asarray(model.M, float)
+    massive = np.any(M[extra] != 0.0, axis=1) | np.any(M[:, extra] != 0.0, axis=0)
+    H = extra[massive]
+    R = np.setdiff1d(np.arange(model.n), H)
+    b, own = model.block, np.ix_(massive, massive)      # the housing's own block on H
+    Mb, Cb, Kb = (np.ascontiguousarray(np.asarray(x, float)[own]) for x in (b.M, b.C, b.K))
     rows = np.ix_(H, np.arange(model.n))
     K_HX = model.K[rows].copy()
     C_HX = model.C[rows].copy()
     K_HX[:, H] -= Kb
     C_HX[:, H] -= Cb
     S = np.vstack([r[:, H] for r in lay.seat_rows.values()])
-    return Partition(lay.extra0, Mb, Cb, Kb, np.ascontiguousarray(K_HX),
+    return Partition(R, H, Mb, Cb, Kb, np.ascontiguousarray(K_HX),
                      np.ascontiguousarray(C_HX), np.ascontiguousarray(S))
 
 

@@ -446,8 +446,8 @@ def test_coupled_grinder_partitioned_on_its_fem_housing_modes_matches_python(cou
     """The grinder on its own housing modes (as the condensed test above: 30 modes, the
     motor reaction), 30 ms through impacts on both flanks, with the rotor and the housing
     exchanging seat motion and bearing forces each step (PartitionedStepper): Aitken's
-    exchange with the residual flexibility's massless seat DOFs, the plain one without
-    them (with them it diverges at any dt: the test below). The same exchanges per step
+    exchange with the residual flexibility's massless seat DOFs (solved on the rotor's
+    side, rotor/partition.py), the plain one without them. The same exchanges per step
     (the mean and the most, to the last digit in both modes), the same signals within
     1e-9 of their peaks; native-exact bit for bit."""
     scene = with_coupling(short(load_scene("grinder"), 0.03), coupling,
@@ -466,15 +466,14 @@ def test_coupled_grinder_partitioned_on_its_fem_housing_modes_matches_python(cou
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("halvings", [0, 2])
 def test_a_diverging_exchange_stops_with_the_same_message(halvings, engine):
-    """The coupled grinder on its FEM housing modes with the residual flexibility: its
-    seats' static-correction DOFs are massless, so the plain exchange's factor does not
-    shrink with dt and the exchange diverges at the first step (about x130 per exchange).
-    With or without halvings, both engines stop at the same step with the same message,
-    word for word (the interface, the residual's growth per exchange, the cures), and the
-    same partial results."""
-    modes = fem_grinder_modes()
-    scene = with_coupling(short(load_scene("grinder"), 0.002, max_halvings=halvings),
-                          "fixed-point")
+    """The coupled grinder on a 1 mg block housing (tests/test_coupled.py): the plain
+    exchange's factor k_b beta dt^2 / m_h is about 400 at dt = 10 us and still about 25
+    after two halvings, so the exchange diverges at the first step. With or without
+    halvings, both engines stop at the same step with the same message, word for word
+    (the interface, the residual's growth per exchange, the cures), and the same partial
+    results."""
+    scene, modes = grinder_housing(1e-6)
+    scene = with_coupling(short(scene, 0.002, max_halvings=halvings), "fixed-point")
     msg_py, py, ps = _failing(scene, modes)
     msg_nat, nat, ns = _failing(scene, modes, engine=engine)
     assert msg_nat == msg_py

@@ -20,7 +20,7 @@
 extern "C" {
 #endif
 
-#define GK_ABI_VERSION 13
+#define GK_ABI_VERSION 14
 
 /* gk_spec.scheme: the time-integration scheme (rotor.integrators.SCHEMES' names) */
 enum gk_scheme {
@@ -145,20 +145,22 @@ typedef struct gk_spec {
   const double *dense_am, *dense_ac, *dense_ak;   /* their absolute values */
   const double *dense_rows;                       /* n_rows x n: every sparse row, whole */
 
-  /* partitioned coupling (gk_coupling; PartitionedStepper): Newmark (beta, gamma) on the
-   * rotor's rows 0..n_rotor-1 with the housing's rows n_rotor..n-1 held, and the housing's
-   * own linear Newmark step, exchanged until the seat motion converges */
+  /* partitioned coupling (gk_coupling; PartitionedStepper, rotor/partition.py): Newmark
+   * (beta, gamma) on the rotor's rows (every DOF but the housing's n_h DOFs with mass) with
+   * the housing's held, and the housing's own linear Newmark step on those, exchanged until
+   * the seat motion converges */
   int32_t coupling;
-  int32_t n_rotor;               /* the housing's first DOF (layout.extra0) */
+  int32_t n_housing_dofs;        /* n_h */
   int32_t n_seat_rows;           /* rows of S */
   int32_t max_interface_iterations;
   double interface_rtol, aitken_initial;
-  /* row-major: the housing's own M, C, K (n_h x n_h, n_h = n - n_rotor); what the rotor's
-   * bearings put on the housing's rows of K and C (n_h x n); the seats' rows S
+  /* row-major: the housing's own M, C, K on its DOFs with mass (n_h x n_h); what the
+   * rotor's side puts on the housing's rows of K and C (n_h x n); the seats' rows S
    * (n_seat_rows x n_h) */
   const double *hb_m, *hb_c, *hb_k;
   const double *h_kx, *h_cx;
   const double *seat_s;
+  const int32_t *housing_dofs;   /* the n_h DOFs, ascending */
 } gk_spec;
 
 typedef struct gk_status {

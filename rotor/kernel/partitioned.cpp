@@ -53,23 +53,27 @@ void DenseRows::mul(bool exact, const double *x, double *y) const {
 
 // --------------------------------------------------------------------- Partitioned
 void Partitioned::build(Model &model, Newton &newton, const Newmark &newmark,
-                        const gk_spec &sp) {
+                        const gk_spec &sp, const std::vector<uint8_t> &rotor_rows) {
   m_ = &model;
   newton_ = &newton;
   sp_ = &sp;
   newmark_ = newmark;
   n_ = model.n;
-  nr_ = sp.n_rotor;
-  nh_ = n_ - nr_;
+  nh_ = sp.n_housing_dofs;
   ns_ = sp.n_seat_rows;
-  if (nr_ <= 0 || nh_ <= 0) throw Refusal("a partitioned coupling needs rotor and housing DOFs");
+  if (nh_ <= 0 || nh_ >= n_ || !sp.housing_dofs)
+    throw Refusal("a partitioned coupling needs rotor and housing DOFs");
+  H_.assign(sp.housing_dofs, sp.housing_dofs + nh_);
+  for (int32_t j = 0; j < nh_; ++j)
+    if (H_[j] < 0 || H_[j] >= n_ || (j > 0 && H_[j] <= H_[j - 1]))
+      throw Refusal("partitioned coupling: the housing's DOFs out of range or not ascending");
   if (ns_ < 0 || sp.max_interface_iterations < 1 || !(sp.interface_rtol > 0.0))
     throw Refusal("partitioned coupling: bad seat rows or interface settings");
   if (!sp.hb_m || !sp.hb_c || !sp.hb_k || !sp.h_kx || !sp.h_cx || (ns_ > 0 && !sp.seat_s))
     throw Refusal("partitioned coupling: the housing's matrices are missing");
   aitken_ = sp.coupling == GK_COUPLING_AITKEN;
   exact_ = model.exact;
-  held_ = std::make_unique<HeldHousing>(newmark_, nr_);
+  held_ = std::make_unique<HeldHousing>(newmark_, rotor_rows.data());
   Mb_.build(nh_, nh_, sp.hb_m);
   Cb_.build(nh_, nh_, sp.hb_c);
   Kb_.build(nh_, nh_, sp.hb_k);
@@ -83,7 +87,8 @@ void Partitioned::build(Model &model, Newton &newton, const Newmark &newmark,
         if (A->col[p] != i) diagonal_ = false;
   trial_.resize(n_);
   for (Vec *v : {&delta_}) v->assign(n_, 0.0);
-  for (Vec *v : {&F_H_, &d_H_, &r_H_, &tmp_, &tmp2_, &a_c_, &v_c_, &rhs_, &Ma_})
+  for (Vec *v : {&F_H_, &d_H_, &r_H_, &tmp_, &tmp2_, &a_c_, &v_c_, &rhs_, &q0_H_, &v0_H_,
+                 &a0_H_, &q1_H_, &v1_H_})
     v->assign(nh_, 0.0);
   for (Vec *v : {&r_, &r_prev_, &dr_, &Sd_}) v->assign(std::max(ns_, 1), 0.0);
   lus_.clear();
@@ -117,7 +122,12 @@ void Partitioned::housing_step(const double *F_H, const State &s0, double dt, do
     dgetrf_(&nn, &nn, lu->lu.data(), &nn, lu->ipiv.data(), &info);
     ++housing_factorizations;
   }
-  const double *q = s0.q.data() + nr_, *v = s0.v.data() + nr_, *a = s0.a.data() + nr_;
+  for (int i = 0; i < nh; ++i) {      // s0.q[H], s0.v[H], s0.a[H]
+    q0_H_[i] = s0.q[H_[i]];
+    v0_H_[i] = s0.v[H_[i]];
+    a0_H_[i] = s0.a[H_[i]];
+  }
+  const double *q = q0_H_.data(), *v = v0_H_.data(), *a = a0_H_.data();
   const double c_v = -cM * dt, c_a = 0.5 / b - 1.0;
   for (int i = 0; i < nh; ++i) {
     a_c_[i] = c_v * v[i] - c_a * a[i];
@@ -148,7 +158,7 @@ static double max_abs(const Vec &x, int n) {
 
 int Partitioned::step(const State &s0, double dt, State &s1, int &iters) {
   const double t1 = s0.t + dt;
-  const int nr = nr_, nh = nh_, ns = ns_;
+  const int nh = nh_, ns = ns_;
   sub = GK_SUBSTEP_STEP;
   failed_interface = false;
   newmark_.predict(s0, dt, delta_.data());
@@ -169,24 +179,29 @@ int Partitioned::step(const State &s0, double dt, State &s1, int &iters) {
     newton_its += it;
     delta_ = newton_->delta();
     // 2. the bearings' forces on the housing's rows
-    const double *fc = newton_->fc().data() + nr, *fn = newton_->fn().data() + nr;
+    const double *fc = newton_->fc().data(), *fn = newton_->fn().data();
     if (exact_) {     // PartitionedStepper._seat_forces
       KHX_.mul(true, newton_->q1().data(), tmp_.data());
       CHX_.mul(true, newton_->v1().data(), tmp2_.data());
-      for (int i = 0; i < nh; ++i) F_H_[i] = ((fc[i] + fn[i]) - tmp_[i]) - tmp2_[i];
+      for (int i = 0; i < nh; ++i)
+        F_H_[i] = ((fc[H_[i]] + fn[H_[i]]) - tmp_[i]) - tmp2_[i];
     } else {
       // The same forces from the last residual's K q1 and C v1 (every row's): K_HX q1 is
       // (K q1)_H less the housing's own K_b q1_H, and K_HX is dense (each seat's row
       // spans all the modes) where K_b is nearly diagonal.
-      const double *Kq = newton_->Kq().data() + nr, *Cv = newton_->Cv().data() + nr;
-      Kb_.mul(false, newton_->q1().data() + nr, tmp_.data());
-      Cb_.mul(false, newton_->v1().data() + nr, tmp2_.data());
+      const double *Kq = newton_->Kq().data(), *Cv = newton_->Cv().data();
+      for (int i = 0; i < nh; ++i) {
+        q1_H_[i] = newton_->q1()[H_[i]];
+        v1_H_[i] = newton_->v1()[H_[i]];
+      }
+      Kb_.mul(false, q1_H_.data(), tmp_.data());
+      Cb_.mul(false, v1_H_.data(), tmp2_.data());
       for (int i = 0; i < nh; ++i)
-        F_H_[i] = (fc[i] + fn[i]) - (Kq[i] - tmp_[i]) - (Cv[i] - tmp2_[i]);
+        F_H_[i] = (fc[H_[i]] + fn[H_[i]]) - (Kq[H_[i]] - tmp_[i]) - (Cv[H_[i]] - tmp2_[i]);
     }
     // 3. the housing's step; 4. the seat-motion residual
     housing_step(F_H_.data(), s0, dt, d_H_.data());
-    for (int i = 0; i < nh; ++i) r_H_[i] = d_H_[i] - delta_[nr + i];
+    for (int i = 0; i < nh; ++i) r_H_[i] = d_H_[i] - delta_[H_[i]];
     S_.mul(exact_, r_H_.data(), r_.data());
     const double size = max_abs(r_, ns);
     if (k == 1) first = size;
@@ -195,7 +210,7 @@ int Partitioned::step(const State &s0, double dt, State &s1, int &iters) {
     if (!std::isfinite(size)) break;
     S_.mul(exact_, d_H_.data(), Sd_.data());
     if (size <= sp_->interface_rtol * max_abs(Sd_, ns)) {
-      for (int i = 0; i < nh; ++i) delta_[nr + i] = d_H_[i];
+      for (int i = 0; i < nh; ++i) delta_[H_[i]] = d_H_[i];
       s1.bits.resize(m_->n_state_bits);
       newmark_.kinematics(s0, dt, delta_.data(), s1.q.data(), s1.v.data(), s1.a.data());
       m_->forces(t1, s1.q.data(), s1.v.data(), s1.fc.data(), s1.fn.data(), s1.bits.data());
@@ -213,7 +228,7 @@ int Partitioned::step(const State &s0, double dt, State &s1, int &iters) {
       const double denom = dot(dr_.data(), dr_.data(), ns);
       if (denom > 0.0) w = -w * dot(r_prev_.data(), dr_.data(), ns) / denom;
     }
-    for (int i = 0; i < nh; ++i) delta_[nr + i] = delta_[nr + i] + w * r_H_[i];
+    for (int i = 0; i < nh; ++i) delta_[H_[i]] = delta_[H_[i]] + w * r_H_[i];
     std::copy(r_.begin(), r_.begin() + ns, r_prev_.begin());
     have_prev = true;
     if (size > 1e8 * std::max(first, 1e-300) && k > 2) break;   // plainly diverging

@@ -2,8 +2,9 @@
 // coupling/partitioned.py PartitionedStepper (docs/numerics.md, "Rotor-housing coupling").
 //
 // One step is a Dirichlet-Neumann exchange, repeated until the seat motion converges:
-//   1. the rotor's Newmark step by the Newton core on the rotor's rows 0..n_rotor-1, with
-//      the housing's increment held at the current guess Delta_H (a factor of K_eff[R, R]);
+//   1. the rotor's Newmark step by the Newton core on the rotor's rows R (every DOF but the
+//      housing's with mass, H), with the housing's increment held at the current guess
+//      Delta_H (a factor of K_eff[R, R]);
 //   2. the bearings' forces on the housing's rows, F_H = (f_c + f_n)_H - K_HX q1 - C_HX v1;
 //   3. the housing's own linear Newmark step under F_H: Delta_H~;
 //   4. the seat-motion residual r = S (Delta_H~ - Delta_H) [m].
@@ -27,7 +28,7 @@ namespace gk {
 // exchange's current guess of the whole increment, its factor K_eff[R, R] (TAG_ROTOR).
 class HeldHousing final : public Scheme {
  public:
-  HeldHousing(const Newmark &newmark, int rows) : newmark_(newmark), rows_(rows) {}
+  HeldHousing(const Newmark &newmark, const uint8_t *rows) : newmark_(newmark), rows_(rows) {}
   const double *guess = nullptr;     // the increment the iteration starts from (n)
   FactorTag tag() const override { return TAG_ROTOR; }
   void predict(const State &s0, double dt, double *delta) const override;
@@ -40,11 +41,11 @@ class HeldHousing final : public Scheme {
              const Sizes &out) const override {
     newmark_.sizes(s0, dt, delta, v1, out);
   }
-  int solved_rows() const override { return rows_; }
+  const uint8_t *solved_rows() const override { return rows_; }
 
  private:
   Newmark newmark_;
-  int rows_;
+  const uint8_t *rows_;            // 1 on R
 };
 
 // A dense row-major matrix (rows x cols) and its nonzeros by rows: the exact mode multiplies
@@ -62,7 +63,9 @@ struct DenseRows {
 
 class Partitioned {
  public:
-  void build(Model &model, Newton &newton, const Newmark &newmark, const gk_spec &sp);
+  // `rotor_rows`: 1 on R (LinearSolver::rotor_rows), kept by reference
+  void build(Model &model, Newton &newton, const Newmark &newmark, const gk_spec &sp,
+             const std::vector<uint8_t> &rotor_rows);
   // One step from s0 over dt into s1 (PartitionedStepper.step): Newton's outcome, or
   // Newton::INTERFACE when the exchanges did not converge (failed_interface, exchanges,
   // first, last); iters the Newton iterations over all exchanges.
@@ -86,7 +89,8 @@ class Partitioned {
   const gk_spec *sp_ = nullptr;
   Newmark newmark_;
   std::unique_ptr<HeldHousing> held_;
-  int n_ = 0, nr_ = 0, nh_ = 0, ns_ = 0;
+  int n_ = 0, nh_ = 0, ns_ = 0;
+  std::vector<int32_t> H_;          // the housing's DOFs with mass, ascending
   bool aitken_ = false, exact_ = false;
   DenseRows Mb_, Cb_, Kb_, KHX_, CHX_, S_;
   // the housing's K_eff = K_b + cC C_b + cM M_b, LU per dt (PartitionedStepper._housing_lu)
@@ -99,7 +103,7 @@ class Partitioned {
   bool diagonal_ = false;           // K_b, C_b, M_b diagonal: the fast mode divides
   State trial_;
   Vec delta_, F_H_, d_H_, r_H_, r_, r_prev_, dr_, Sd_, tmp_, tmp2_, a_c_, v_c_, rhs_;
-  Vec Ma_;
+  Vec q0_H_, v0_H_, a0_H_, q1_H_, v1_H_;
 };
 
 }  // namespace gk

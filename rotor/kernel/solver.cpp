@@ -15,7 +15,13 @@ void LinearSolver::build(const Model &model, const gk_spec &sp) {
   model_ = &model;
   sp_ = &sp;
   n_ = model.n;
-  n_rotor_ = sp.coupling != GK_COUPLING_NONE ? sp.n_rotor : model.n;
+  rotor_row_.assign(n_, 1);
+  if (sp.coupling != GK_COUPLING_NONE)
+    for (int32_t j = 0; j < sp.n_housing_dofs; ++j) rotor_row_[sp.housing_dofs[j]] = 0;
+  rotor_idx_.clear();
+  for (int i = 0; i < n_; ++i)
+    if (rotor_row_[i]) rotor_idx_.push_back(i);
+  gather_.assign(n_, 0.0);
   use_woodbury_ = sp.solver == 1 && !sp.exact;
   if (use_woodbury_) {
     B_.n = n_; B_.ptr = sp.b_ptr; B_.col = sp.b_col;
@@ -58,7 +64,7 @@ const Factor &LinearSolver::factor(FactorTag tag, double dt, const Coefficients 
       cache.contexts.clear();
     }
     auto f = std::make_unique<Factor>();
-    f->rows = rows_of(tag);
+    f->restricted = tag == TAG_ROTOR && (int)rotor_idx_.size() < n_;
     bool done = false;
     if (use_woodbury_) {
       done = woodbury_factor(*f, cache, dt, co, bits);
@@ -99,11 +105,13 @@ void LinearSolver::dense_factor(Factor &f, const Coefficients &co,
         A[s.u.idx[p] + (size_t)s.w.idx[q] * n] += a * (s.u.val[p] * s.w.val[q]);
   }
   int nn = n;
-  if (f.rows < n) {      // K_eff[R, R], R the leading rows: numpy's K_eff[np.ix_(R, R)]
-    nn = f.rows;
+  if (f.restricted) {    // K_eff[R, R]: numpy's K_eff[np.ix_(R, R)], column-major
+    nn = (int)rotor_idx_.size();
     Vec sub((size_t)nn * nn);
-    for (int j = 0; j < nn; ++j)
-      std::copy(A + (size_t)j * n, A + (size_t)j * n + nn, sub.begin() + (size_t)j * nn);
+    for (int jj = 0; jj < nn; ++jj) {
+      const size_t col = (size_t)rotor_idx_[jj] * n;
+      for (int ii = 0; ii < nn; ++ii) sub[ii + (size_t)jj * nn] = A[rotor_idx_[ii] + col];
+    }
     f.lu.swap(sub);
     A = f.lu.data();
   }
@@ -115,9 +123,10 @@ void LinearSolver::dense_factor(Factor &f, const Coefficients &co,
 }
 
 // The base of dt, and A^-1 u_j of each candidate term; for a factor of K_eff[R, R]
-// (rows < n) with u_j's entries on R only, so that Woodbury adds u_R w_R^T (the solve's
+// (restricted) with u_j's entries on R only, so that Woodbury adds u_R w_R^T (the solve's
 // x has no entries off R: w . x is w_R . x_R).
-DtContext *LinearSolver::context(Cache &cache, double dt, const Coefficients &co, int rows) {
+DtContext *LinearSolver::context(Cache &cache, double dt, const Coefficients &co,
+                                 bool restricted) {
   for (auto &c : cache.contexts)
     if (c->dt == dt) return c.get();
   const gk_spec &sp = *sp_;
@@ -136,7 +145,7 @@ DtContext *LinearSolver::context(Cache &cache, double dt, const Coefficients &co
     for (size_t j = 0; j < r; ++j) {
       const Row &u = slots[j].u;
       for (int32_t p = 0; p < u.n; ++p)
-        if (u.idx[p] < rows) c->Z[j][u.idx[p]] += u.val[p];
+        if (!restricted || rotor_row_[u.idx[p]]) c->Z[j][u.idx[p]] += u.val[p];
       c->solve(c->Z[j].data());
     }
     c->G.assign(r * r, 0.0);
@@ -149,7 +158,7 @@ DtContext *LinearSolver::context(Cache &cache, double dt, const Coefficients &co
 
 bool LinearSolver::woodbury_factor(Factor &f, Cache &cache, double dt, const Coefficients &co,
                                    const std::vector<uint8_t> &bits) {
-  DtContext *c = context(cache, dt, co, f.rows);
+  DtContext *c = context(cache, dt, co, f.restricted);
   if (!c->ok) return false;
   const std::vector<Slot> &slots = model_->slots;
   const int n = n_;
@@ -198,14 +207,16 @@ bool LinearSolver::verify(const Factor &f, const Coefficients &co,
   const Model &m = *model_;
   const int n = n_;
   const double cK = co.cK, cC = co.cC, cM = co.cM;
-  // K_eff[R, R] (rows < n): the test vector on R, its solution must have nothing off R
-  const int nr = f.rows;
+  // K_eff[R, R] (restricted): the test vector on R, its solution must have nothing off R
+  const std::vector<uint8_t> all(n, 1);
+  const std::vector<uint8_t> &on = f.restricted ? rotor_row_ : all;
   Vec b(n, 0.0), x(n), y(n, 0.0), ya(n, 0.0);
-  for (int i = 0; i < nr; ++i) b[i] = std::sin(1.0 + 0.7 * i) + 0.1;
+  for (int i = 0; i < n; ++i)
+    if (on[i]) b[i] = std::sin(1.0 + 0.7 * i) + 0.1;
   x = b;
   solve_rows(f, x.data());
-  for (int i = nr; i < n; ++i)
-    if (x[i] != 0.0) return false;     // the base couples R to the other rows
+  for (int i = 0; i < n; ++i)
+    if (!on[i] && x[i] != 0.0) return false;     // the base couples R to the other rows
   for (int i = 0; i < n; ++i) {
     for (int32_t p = m.CK.ptr[i]; p < m.CK.ptr[i + 1]; ++p) {
       double a = cK * sp.k_val[p] + cC * sp.c_val[p];
@@ -228,7 +239,8 @@ bool LinearSolver::verify(const Factor &f, const Coefficients &co,
     }
   }
   double worst = 0.0, big = 0.0;
-  for (int i = 0; i < nr; ++i) {
+  for (int i = 0; i < n; ++i) {
+    if (!on[i]) continue;
     if (!std::isfinite(y[i])) return false;
     worst = std::max(worst, std::fabs(y[i] - b[i]));
     big = std::max(big, ya[i]);
@@ -237,7 +249,9 @@ bool LinearSolver::verify(const Factor &f, const Coefficients &co,
 }
 
 void LinearSolver::solve(const Factor &f, double *x) const {
-  for (int i = f.rows; i < n_; ++i) x[i] = 0.0;
+  if (f.restricted)
+    for (int i = 0; i < n_; ++i)
+      if (!rotor_row_[i]) x[i] = 0.0;
   solve_rows(f, x);
 }
 
@@ -245,8 +259,16 @@ void LinearSolver::solve(const Factor &f, double *x) const {
 void LinearSolver::solve_rows(const Factor &f, double *x) const {
   const int n = n_;
   if (f.dense) {
-    int info = 0, nn = f.rows, one = 1;
-    dgetrs_("N", &nn, &one, f.lu.data(), &nn, f.ipiv.data(), x, &nn, &info, 1);
+    int info = 0, one = 1;
+    if (!f.restricted) {
+      int nn = n;
+      dgetrs_("N", &nn, &one, f.lu.data(), &nn, f.ipiv.data(), x, &nn, &info, 1);
+      return;
+    }
+    int nn = (int)rotor_idx_.size();       // numpy's lu_solve(lu, rhs[R]) into out[R]
+    for (int ii = 0; ii < nn; ++ii) gather_[ii] = x[rotor_idx_[ii]];
+    dgetrs_("N", &nn, &one, f.lu.data(), &nn, f.ipiv.data(), gather_.data(), &nn, &info, 1);
+    for (int ii = 0; ii < nn; ++ii) x[rotor_idx_[ii]] = gather_[ii];
     return;
   }
   const DtContext *c = f.ctx;

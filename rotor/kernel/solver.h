@@ -56,10 +56,10 @@ struct DtContext {
   Vec G;                     // w_i . Z_j, r x r row-major
 };
 
-// One factorization of K_eff, or of its leading block K_eff[R, R] (rows < n: TAG_ROTOR).
+// One factorization of K_eff, or of K_eff[R, R] on the rotor's rows R (TAG_ROTOR).
 struct Factor {
   bool dense = true;
-  int rows = 0;              // the rows (and columns) it solves for: 0..rows-1
+  bool restricted = false;   // K_eff[R, R]: solves for R, zero elsewhere
   // dense
   Vec lu;                    // column-major n x n
   std::vector<int> ipiv;
@@ -80,7 +80,8 @@ class LinearSolver {
   // x = K_eff^-1 x; a factor of K_eff[R, R] solves x[R] = K_eff[R, R]^-1 x[R] and sets the
   // other rows to 0 (NewtonCore._correct with Equations.rows).
   void solve(const Factor &f, double *x) const;
-  void solve_rows(const Factor &f, double *x) const;
+  // the rotor's rows of a partitioned exchange: 1 on R (every row without an exchange)
+  const std::vector<uint8_t> &rotor_rows() const { return rotor_row_; }
   // Forget the factorization of (tag, dt, bits), if cached (NewtonCore.solve with
   // keep_factor False: a one-off step length's factors are not kept), and solver 1's base
   // of that dt once no factor uses it.
@@ -91,7 +92,7 @@ class LinearSolver {
 
  private:
   void dense_factor(Factor &f, const Coefficients &co, const std::vector<uint8_t> &bits);
-  int rows_of(FactorTag tag) const { return tag == TAG_ROTOR ? n_rotor_ : n_; }
+  void solve_rows(const Factor &f, double *x) const;
   // One tag's factors and solver-1 bases, cleared together when it holds more than
   // cache_limit factors.
   struct Cache {
@@ -99,7 +100,7 @@ class LinearSolver {
     std::vector<std::unique_ptr<DtContext>> contexts;
   };
   static std::string key_of(double dt, const std::vector<uint8_t> &bits);
-  DtContext *context(Cache &cache, double dt, const Coefficients &co, int rows);
+  DtContext *context(Cache &cache, double dt, const Coefficients &co, bool restricted);
   bool woodbury_factor(Factor &f, Cache &cache, double dt, const Coefficients &co,
                        const std::vector<uint8_t> &bits);
   bool verify(const Factor &f, const Coefficients &co, const std::vector<uint8_t> &bits) const;
@@ -107,7 +108,9 @@ class LinearSolver {
   const Model *model_ = nullptr;
   const gk_spec *sp_ = nullptr;
   int n_ = 0;
-  int n_rotor_ = 0;                 // TAG_ROTOR's rows (gk_spec.n_rotor; n without exchange)
+  std::vector<uint8_t> rotor_row_;  // TAG_ROTOR's rows R: 1 on R (all without exchange)
+  std::vector<int32_t> rotor_idx_;  // R, ascending
+  mutable Vec gather_;              // x[R] for the dense K_eff[R, R]
   bool use_woodbury_ = false;
   Csr B_;                           // solver 1's base pattern
   Envelope base_pattern_;

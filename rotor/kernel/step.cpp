@@ -202,7 +202,7 @@ int Newton::newton(const Scheme &scheme, const State &s0, double dt, State &s1, 
   scheme_ = &scheme;
   s0_ = &s0;
   dt_ = dt;
-  rows_ = scheme.solved_rows() < 0 ? n_ : scheme.solved_rows();
+  rows_ = scheme.solved_rows();
   // the residual's terms: the iterate's own, or weighed with the old state's (a balance)
   balance_ = scheme.balance();
   const double *own[5] = {fc_.data(), fn_.data(), Ma_.data(), Cv_.data(), Kq_.data()};
@@ -479,7 +479,7 @@ bool Newton::residual(double t1, bool have_corr) {
     const double Ma = tM[i], Cv = tC[i], Kq = tK[i];
     double ri = tc[i] + tn[i] - Ma - Cv - Kq;
     if (!std::isfinite(ri)) finite = false;
-    if (i >= rows_) ri = 0.0;     // a held row is not this solve's (NewtonCore: r[held] = 0)
+    if (rows_ && !rows_[i]) ri = 0.0;  // a held row is not this solve's (NewtonCore: r[held] = 0)
     r_[i] = ri;
     double sc = std::max(std::max(std::max(std::fabs(tc[i]), std::fabs(tn[i])),
                                   std::max(std::fabs(Ma), std::fabs(Cv))), std::fabs(Kq));
@@ -596,7 +596,7 @@ void Stepper::build(Model &model, LinearSolver &solver, const gk_spec &sp) {
     // PartitionedStepper: Newmark (its beta, gamma) whatever the scene's scheme
     if (scheme_ != GK_SCHEME_NEWMARK) throw Refusal("a partitioned coupling runs newmark");
     partitioned_ = std::make_unique<Partitioned>();
-    partitioned_->build(model, newton_, newmark_, sp);
+    partitioned_->build(model, newton_, newmark_, sp, solver.rotor_rows());
   }
   if (scheme_ == GK_SCHEME_NEWMARK_EVENTS) {
     events_ = std::make_unique<EventNewmark>();

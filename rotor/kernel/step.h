@@ -59,9 +59,9 @@ class Scheme {
                      const Sizes &out) const = 0;
   // The old state's share of the residual, or null (the terms are the iterate's own).
   virtual const Balance *balance() const { return nullptr; }
-  // The rows solved for, 0..rows-1, the others held at the predicted increment
-  // (Equations.rows), or -1 for all of them.
-  virtual int solved_rows() const { return -1; }
+  // The rows solved for (1 on them), the others held at the predicted increment
+  // (Equations.rows), or null for all of them.
+  virtual const uint8_t *solved_rows() const { return nullptr; }
 };
 
 // Newmark's method in the increment (NewmarkStepper.kinematics, .predict, ._roundoff):
@@ -227,7 +227,7 @@ class Newton {
   // mode the round-off level of every entry
   Vec acc_, vel_, pos_, ro_, tmp_, tmp2_;
   bool sizes_made_ = false;
-  int rows_ = 0;                    // the rows solved for (Scheme::solved_rows)
+  const uint8_t *rows_ = nullptr;   // the rows solved for (Scheme::solved_rows), or null
   const Scheme *scheme_ = nullptr;  // the (sub-)step being solved: its s0 and dt
   const State *s0_ = nullptr;
   double dt_ = 0.0;

@@ -14,7 +14,7 @@ SOURCES = tuple(f"rotor/kernel/{f}" for f in (
     "gk_records.h", "linalg.cpp", "linalg.h", "model.cpp", "model.h", "numeric.h",
     "partitioned.cpp", "partitioned.h", "recorder.cpp", "recorder.h", "run.cpp", "run.h",
     "solver.cpp", "solver.h", "step.cpp", "step.h"))
-ABI_VERSION = 13           # GK_ABI_VERSION of gears_kernel.h
+ABI_VERSION = 14           # GK_ABI_VERSION of gears_kernel.h
 # enum gk_scheme of gears_kernel.h: the schemes the kernel runs, by their SCHEMES names
 SCHEME_CODES = {"newmark": 0, "generalized-alpha": 1, "bathe": 2, "newmark-events": 3}
 # enum gk_coupling: the partitioned exchanges (coupling/partitioned.py RELAXATIONS); the
@@ -83,12 +83,12 @@ class GkSpec(ctypes.Structure):
                 ("dense_k", ctypes.c_void_p), ("dense_am", ctypes.c_void_p),
                 ("dense_ac", ctypes.c_void_p), ("dense_ak", ctypes.c_void_p),
                 ("dense_rows", ctypes.c_void_p),
-                ("coupling", ctypes.c_int32), ("n_rotor", ctypes.c_int32),
+                ("coupling", ctypes.c_int32), ("n_housing_dofs", ctypes.c_int32),
                 ("n_seat_rows", ctypes.c_int32), ("max_interface_iterations", ctypes.c_int32),
                 ("interface_rtol", ctypes.c_double), ("aitken_initial", ctypes.c_double),
                 ("hb_m", ctypes.c_void_p), ("hb_c", ctypes.c_void_p), ("hb_k", ctypes.c_void_p),
                 ("h_kx", ctypes.c_void_p), ("h_cx", ctypes.c_void_p),
-                ("seat_s", ctypes.c_void_p)]
+                ("seat_s", ctypes.c_void_p), ("housing_dofs", ctypes.c_void_p)]
 
 
 class GkStatus(ctypes.Structure):

@@ -128,8 +128,8 @@ def prepare(model, scheme: str = "newmark", coupling: Optional[str] = None, prob
     if partitioned:
         part = partition(model)
         arrays.update(hb_m=part.Mb, hb_c=part.Cb, hb_k=part.Kb, h_kx=part.K_HX, h_cx=part.C_HX,
-                      seat_s=part.S)
-        interface = dict(n_rotor=part.n_rotor, n_seat_rows=part.S.shape[0],
+                      seat_s=part.S, housing_dofs=np.asarray(part.housing, np.int32))
+        interface = dict(n_housing_dofs=len(part.housing), n_seat_rows=part.S.shape[0],
                          interface_rtol=float(interface_rtol),
                          max_interface_iterations=int(max_interface_iterations),
                          aitken_initial=float(aitken_initial))

@@ -38,7 +38,7 @@ _PLAN_ARRAYS = ("m_ptr", "m_col", "m_val", "ck_ptr", "ck_col", "c_val", "k_val",
                 "ipool", "dpool", "records", "nl_at", "sig_at", "b_perm", "b_ptr", "b_col",
                 "bk_val", "bc_val", "bm_val", "perm_i", "perm_d", "dense_m", "dense_c",
                 "dense_k", "dense_am", "dense_ac", "dense_ak", "dense_rows", "hb_m", "hb_c",
-                "hb_k", "h_kx", "h_cx", "seat_s")
+                "hb_k", "h_kx", "h_cx", "seat_s", "housing_dofs")
 
 
 @dataclass
