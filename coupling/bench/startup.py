@@ -115,9 +115,8 @@ SCHEME_TARGETS = {"newmark": 1.0, "newmark-events": 3.0, "generalized-alpha": 1.
 
 #: The partitioned exchanges (housing.coupling, with newmark), and issue 19's cost target
 #: against the condensed newmark (None: none asked). Each runs the scene as it is, and
-#: without the residual flexibility, whose massless seat DOFs make the exchange slow
-#: (Aitken) or divergent at every dt (fixed-point): see
-#: docs/numerics.md, "Rotor-housing coupling".
+#: without the residual flexibility, whose massless seat DOFs the exchange solves on the
+#: rotor's side: see docs/numerics.md, "Rotor-housing coupling".
 COUPLING_TARGETS = {"fixed-point": None, "aitken": 4.0}
 
 
