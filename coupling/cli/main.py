@@ -10,8 +10,8 @@ import logging
 import sys
 import warnings
 
-from coupling.cli import (bench, check, compare, demo, export, measure, modes, run, scenes,
-                          study, test)
+from coupling.cli import (bench, campbell, check, compare, demo, export, measure, modes, run,
+                          scenes, study, test)
 from coupling import interrupts
 from coupling.cli.common import say
 from coupling.errors import GearsError, SceneWarning
@@ -23,7 +23,8 @@ from rotor import stop
 STOP_AT_ONCE = ("modes", "export", "scenes", "check")
 
 #: The sub-commands in the order `gears --help` lists them.
-COMMANDS = (check, run, demo, test, measure, compare, modes, export, bench, study, scenes)
+COMMANDS = (check, run, demo, test, measure, compare, modes, export, bench, study, campbell,
+            scenes)
 
 
 def parser() -> argparse.ArgumentParser:
