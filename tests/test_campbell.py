@@ -7,6 +7,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import subprocess
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -204,3 +206,43 @@ def test_campbell_bad_input_exits_2_naming_the_option(argv, words, tmp_path, cap
     assert main(["campbell", *argv, "-o", str(tmp_path / "c")]) == 2
     assert words in capsys.readouterr().err
     assert not (tmp_path / "c").exists()
+
+
+def test_campbell_of_the_coupled_grinder_with_a_modes_file(tmp_path, capsys):
+    """`gears campbell grinder --modes tests/data/grinder_modes_h6mm.h5`: the housing's DOFs
+    are in the system (116 DOF; the residual flexibility's massless DOFs give infinite
+    roots, dropped) and its first elastic mode appears at its own frequency, 724.8 Hz in
+    the modes file (README, "Housing modes from CAD"), within 0.1 % (the seats carry the
+    rotor; measured 724.7 Hz)."""
+    data = Path(__file__).parent / "data" / "grinder_modes_h6mm.h5"
+    out = tmp_path / "g"
+    assert main(["campbell", "grinder", "--modes", str(data), "-o", str(out), "--points", "3",
+                 "--n-modes", "14", "--no-plots"]) == 0
+    summary = json.loads((out / "campbell.json").read_text())
+    f0 = np.array(summary["frequencies_at_zero_speed_Hz"])
+    assert np.min(np.abs(f0 - 724.8)) / 724.8 < 1e-3
+    with h5py.File(out / "modes.h5", "r") as f:
+        assert len(f["dof_names"]) == 116
+        assert cb.WHIRL_CODE["housing"] in f["whirl_code"][()]
+    assert not (out / "campbell.png").exists()
+
+
+def test_the_readme_campbell_command_runs_as_users_run_it(tmp_path):
+    """README, "Campbell diagram: `gears campbell`": `./gears campbell jeffcott --orders 2,3
+    --points 121` as a subprocess; 1x of the shaft meets the forward whirl at 182.8 rad/s
+    (README), to 1e-3, near the scene's sqrt(48 E I / (L^3 m)) ~ 190 rad/s."""
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "camp"
+    run = subprocess.run([str(root / "gears"), "campbell", "jeffcott", "--orders", "2,3",
+                          "--points", "121", "-o", str(out)], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    summary = json.loads((out / "campbell.json").read_text())
+    first = [c for c in summary["critical_speeds"] if c["line"] == "1x shaft"
+             and c["whirl"] == "forward"][0]
+    assert first["speed_rad_per_s"] == pytest.approx(182.8, rel=1e-3)
+
+
+def test_a_torsion_scene_with_the_mesh_open_exits_2_saying_why(tmp_path, capsys):
+    assert main(["campbell", "gear-pair", "--mesh", "open", "-o", str(tmp_path / "c")]) == 2
+    assert "no oscillating mode with --mesh open" in capsys.readouterr().err

@@ -155,7 +155,12 @@ def run_campbell(scene: Scene, options: CampbellOptions, modes=None,
     def progress(i, N):
         if 10 * i // N > 10 * (i - 1) // N:
             say(f"  {i:5d} of {N} speeds ({100 * i / N:3.0f}%)")
-    result = cb.campbell(system, speeds, options.n_modes, progress=progress)
+    try:
+        result = cb.campbell(system, speeds, options.n_modes, progress=progress)
+    except ValueError as exc:        # nothing oscillates: free rotations only
+        raise GearsInputError(f"{scene.source}: {exc} with --mesh {options.mesh} (a "
+                              "torsion-only scene with the mesh open has only free "
+                              "rotations)") from None
     lines = excitation_lines(scene, model, system.ratios, reference, options.orders)
     return CampbellStudy(scene.name, options, reference, speeds, result, lines,
                          cb.crossings(result, lines), list(model.dof_names))
