@@ -246,3 +246,28 @@ def test_the_readme_campbell_command_runs_as_users_run_it(tmp_path):
 def test_a_torsion_scene_with_the_mesh_open_exits_2_saying_why(tmp_path, capsys):
     assert main(["campbell", "gear-pair", "--mesh", "open", "-o", str(tmp_path / "c")]) == 2
     assert "no oscillating mode with --mesh open" in capsys.readouterr().err
+
+
+def test_ctrl_c_stops_campbell_at_once_without_half_written_files(tmp_path):
+    """SIGINT during the speeds (no time loop to stop between steps): exit 130 at once
+    (README, exit codes), and no result file under its final name."""
+    import signal
+    import sys
+    import time
+
+    out = tmp_path / "c"
+    proc = subprocess.Popen([sys.executable, "-m", "coupling.cli.main", "campbell",
+                             "grinder-rigid", "--points", "100000", "-o", str(out)],
+                            cwd=Path(__file__).resolve().parents[1], stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        line = proc.stderr.readline()        # the first line: the work has started
+        assert "gears campbell: grinder-rigid" in line
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert "stopped by SIGINT" in proc.stderr.read()
+    assert not (out / "campbell.csv").exists() and not (out / "modes.h5").exists()

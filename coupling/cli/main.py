@@ -20,7 +20,7 @@ from rotor import stop
 
 #: Commands without a time loop to stop between steps: a signal stops them at once (their
 #: files are renamed into place only when complete).
-STOP_AT_ONCE = ("modes", "export", "scenes", "check")
+STOP_AT_ONCE = ("modes", "export", "scenes", "check", "campbell")
 
 #: The sub-commands in the order `gears --help` lists them.
 COMMANDS = (check, run, demo, test, measure, compare, modes, export, bench, study, campbell,
