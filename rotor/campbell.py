@@ -34,6 +34,7 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
+from .elements import Gyroscopic
 from .model import RotorModel
 
 log = logging.getLogger(__name__)
@@ -166,7 +167,7 @@ def linearise(model: RotorModel, reference: str, mesh: str = "contact",
     ratios = speed_ratios(model, reference)
     if gyroscopic is None:
         gyroscopic = {e.name[len("gyroscopic_"):]: e.G for e in model.nonlinear
-                      if type(e).__name__ == "Gyroscopic"}
+                      if isinstance(e, Gyroscopic)}
     gyro = tuple((s, ratios[s], np.asarray(G, float)) for s, G in gyroscopic.items())
     group, pairs = _groups(model)
     C = model.C.copy() if damped else np.zeros_like(model.C)
