@@ -72,8 +72,12 @@ DEMO_PLOTS = {"speeds.png", "bevel_S.png", "bevel_S_zoom.png", "bevel_impact_for
               "housing_accelerometer_spectrum.png"} | {
     f"bearing_{b}_axial_e.png" for b in ("armature-rear", "armature-front", "spindle-upper",
                                          "spindle-lower")}
-DEMO_FILES = DEMO_PLOTS | {"summary.json", "result.h5", "run_housing.xdmf", "run_housing.h5",
-                           "run_shafts.xdmf", "run_shafts.h5", "housing-modes.h5"}
+# The start-up sweeps the armature's speed: its order tracking (README, "Order tracking").
+ORDER_PLOTS = {"order_cuts.png", "orders_bevel_impact_force_N.png", "orders_bevel_S_m.png"} | {
+    f"orders_housing_accelerometer_accel_{d}_m_per_s2.png" for d in "xyz"}
+DEMO_FILES = DEMO_PLOTS | ORDER_PLOTS | {
+    "summary.json", "result.h5", "run_housing.xdmf", "run_housing.h5", "run_shafts.xdmf",
+    "run_shafts.h5", "housing-modes.h5", "order_cuts.csv", "orders.h5"}
 
 
 def gears(*args, cwd=None, timeout=900) -> subprocess.CompletedProcess:
@@ -170,14 +174,17 @@ def test_demo_quick_writes_every_output_of_the_demo(demo):
     out = demo["out"]
     names = {p.name for p in out.iterdir()}
     assert DEMO_FILES <= names, DEMO_FILES - names
-    assert {n for n in names if n.endswith(".png")} == DEMO_PLOTS
+    assert {n for n in names if n.endswith(".png")} == DEMO_PLOTS | ORDER_PLOTS
     listing = demo["second"].split("files in", 1)[1]
-    for name in DEMO_FILES - {"housing-modes.h5", "run_housing.h5", "run_shafts.h5"}:
+    for name in DEMO_FILES - {"housing-modes.h5", "run_housing.h5", "run_shafts.h5",
+                              "order_cuts.csv"}:
         assert name in listing, name
     for name in sorted(DEMO_PLOTS):
         image = mpimg.imread(out / name)
         assert image.shape[:2] == (396, 880), name
         assert image[..., :3].std() > 0.02, name
+    for name in sorted(ORDER_PLOTS):
+        assert mpimg.imread(out / name)[..., :3].std() > 0.02, name
 
 
 def test_demo_quick_housing_modes_are_the_readme_figures_at_10mm(demo):

@@ -195,7 +195,7 @@ def write_plots(result, gears_B0: dict, out_dir: Path, zoom=None) -> list[Path]:
             save(plot_housing_spectrum(result, sensor, gears=list(gears_B0)),
                  f"housing_{sensor}_spectrum.png")
     for gear in gears_B0:
-        if mesh_signals(result, gear):
+        if f"{gear}_dte_m" in result.signals:      # a mesh whose stiffness or error varies
             save(plot_mesh_spectra(result, gear), f"{gear}_spectra.png")
     for name in result.signals:
         if name.startswith("bearing_") and name.endswith("_axial_e_m"):

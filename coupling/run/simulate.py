@@ -218,6 +218,19 @@ class NativeRecorder:
                       layout=layout_description(self.model.layout))
 
 
+def run_orders(scene: Scene, result, out_dir: Path) -> list:
+    """The order tracking's files (coupling/run/orders_files.py) of a run that sweeps its
+    reference shaft's speed (a start-up, a run-up), else none."""
+    from coupling.run.orders_files import default_request, sweeps, write_orders
+
+    if not scene.gears or len(result.t) < 16:
+        return []
+    m = scene.motor
+    mains = m.mains_frequency_Hz if m is not None and m.pulsating else None
+    request = default_request(result, mains_Hz=mains)
+    return write_orders(result, out_dir, request) if sweeps(result, request.shaft) else []
+
+
 def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
               plots: Optional[bool] = None, say: Callable[[str], None] = tell,
               engine: str = "python") -> RunOutput:
@@ -263,6 +276,7 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
 
         gears = {g.name: g.backlash_m for g in scene.gears}
         files += write_plots(result, gears, out_dir, scene.output.zoom_window_s)
+        files += run_orders(scene, result, out_dir)
     if scene.output.paraview and result.states:
         from coupling.run.paraview import export_run, window_within
 
