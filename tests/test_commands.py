@@ -75,7 +75,11 @@ DEMO_PLOTS = {"speeds.png", "bevel_S.png", "bevel_S_zoom.png", "bevel_impact_for
 # The start-up sweeps the armature's speed: its order tracking (README, "Order tracking").
 ORDER_PLOTS = {"order_cuts.png", "orders_bevel_impact_force_N.png", "orders_bevel_S_m.png"} | {
     f"orders_housing_accelerometer_accel_{d}_m_per_s2.png" for d in "xyz"}
-DEMO_FILES = DEMO_PLOTS | ORDER_PLOTS | {
+# The housed run's ERP and its surface in ParaView (README, "Equivalent radiated power").
+ERP_FILES = {"erp.png", "erp.csv", "erp_bands.csv", "erp_speed.csv", "erp.h5",
+             "erp_density.xdmf", "erp_density.h5", "run_housing_surface.xdmf",
+             "run_housing_surface.h5"}
+DEMO_FILES = DEMO_PLOTS | ORDER_PLOTS | ERP_FILES | {
     "summary.json", "result.h5", "run_housing.xdmf", "run_housing.h5", "run_shafts.xdmf",
     "run_shafts.h5", "housing-modes.h5", "order_cuts.csv", "orders.h5"}
 
@@ -174,10 +178,10 @@ def test_demo_quick_writes_every_output_of_the_demo(demo):
     out = demo["out"]
     names = {p.name for p in out.iterdir()}
     assert DEMO_FILES <= names, DEMO_FILES - names
-    assert {n for n in names if n.endswith(".png")} == DEMO_PLOTS | ORDER_PLOTS
+    assert {n for n in names if n.endswith(".png")} == DEMO_PLOTS | ORDER_PLOTS | {"erp.png"}
     listing = demo["second"].split("files in", 1)[1]
     for name in DEMO_FILES - {"housing-modes.h5", "run_housing.h5", "run_shafts.h5",
-                              "order_cuts.csv"}:
+                              "order_cuts.csv", "erp_density.h5", "run_housing_surface.h5"}:
         assert name in listing, name
     for name in sorted(DEMO_PLOTS):
         image = mpimg.imread(out / name)

@@ -148,7 +148,8 @@ def test_housing_frames_are_the_modal_superposition_on_the_requested_grid(housed
     _, modes, result = housed
     files = export_run(result, modes, tmp_path, 1.5e-4, (2e-4, 1.73e-2))
     assert [f.name for f in files] == ["run_housing.xdmf", "run_housing.h5",
-                                       "run_shafts.xdmf", "run_shafts.h5"]
+                                       "run_shafts.xdmf", "run_shafts.h5",
+                                       "run_housing_surface.xdmf", "run_housing_surface.h5"]
     points, cells, times, fields = read_series(tmp_path / "run_housing.xdmf")
     grid = 2e-4 + 1.5e-4 * np.arange(115)
     assert times.tolist() == grid.tolist()

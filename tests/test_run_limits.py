@@ -250,8 +250,9 @@ def test_a_housed_scene_is_counted_before_its_modes_and_with_them(tmp_path):
     with_mesh = run_size(scene, housed, modes=meshed)
     frames = with_mesh.paraview_frames
     assert (frames, with_mesh.housing_points) == (401, 607)
+    # total and elastic displacements; the degenerate cells have no surface (its headers)
     assert with_mesh.paraview_bytes - before.paraview_bytes == (
-        frames * (12 * 607 + 720) + 24 * 607 + 8 * 4000)
+        frames * (24 * 607 + 720) + 24 * 607 + 8 * 4000 + frames * 720)
     # `gears check` reads the mesh from the modes file where `gears run` caches it.
     cache = tmp_path / "results" / "grinder"
     cache.mkdir(parents=True)

@@ -63,11 +63,12 @@ def cmd_demo(args) -> int:
     _print_summary(run.summary, paper=True)
     say(f"\ngears demo{' --quick (the quick form)' if args.quick else ''}: "
          f"{time.perf_counter() - t0:.1f} s in all; files in {out}/:")
-    groups = (("summary and signals", lambda f: f.suffix in (".json", ".h5")
-               and not f.name.startswith("run_")),
+    paraview = {Path(f).with_suffix(".h5").name for f in run.files if Path(f).suffix == ".xdmf"}
+    groups = (("summary and signals", lambda f: f.suffix in (".json", ".h5", ".csv")
+               and f.name not in paraview),
               ("plots", lambda f: f.suffix == ".png"),
               ("ParaView (open the .xdmf files and press play)",
-               lambda f: f.name.startswith("run_") and f.suffix == ".xdmf"))
+               lambda f: f.suffix == ".xdmf"))
     for title, pick in groups:
         names = [f.name for f in run.files if pick(Path(f))]
         if names:

@@ -10,8 +10,8 @@ import logging
 import sys
 import warnings
 
-from coupling.cli import (bench, campbell, check, compare, demo, export, measure, modes,
-                          orders, run, scenes, study, test)
+from coupling.cli import (bench, campbell, check, compare, demo, erp, export, measure,
+                          modes, orders, run, scenes, study, test)
 from coupling import interrupts
 from coupling.cli.common import say
 from coupling.errors import GearsError, SceneWarning
@@ -20,11 +20,11 @@ from rotor import stop
 
 #: Commands without a time loop to stop between steps: a signal stops them at once (their
 #: files are renamed into place only when complete).
-STOP_AT_ONCE = ("modes", "export", "scenes", "check", "campbell", "orders")
+STOP_AT_ONCE = ("modes", "export", "scenes", "check", "campbell", "orders", "erp")
 
 #: The sub-commands in the order `gears --help` lists them.
 COMMANDS = (check, run, demo, test, measure, compare, modes, export, bench, study, campbell,
-            orders, scenes)
+            orders, erp, scenes)
 
 
 def parser() -> argparse.ArgumentParser:

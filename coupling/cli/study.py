@@ -28,7 +28,16 @@ def cmd_study(args) -> int:
     if scene.housing is None:
         raise GearsInputError(f"{scene.source}: housing: expected a [housing] section "
                               f"(gears study {args.what} varies the housing's modes)")
-    if args.what == "modes":
+    if args.what == "erp-mesh":
+        from coupling.studies.erp_mesh import study_erp_mesh, write_erp_mesh
+
+        sizes = _float_list(args.mesh_sizes, "--mesh-sizes")
+        if any(h <= 0 for h in sizes) or args.n_modes <= 7:
+            raise GearsInputError("gears study erp-mesh: expected mesh sizes > 0 m and "
+                                  "--n-modes > 7 (six rigid-body modes and two elastic)")
+        files = write_erp_mesh(study_erp_mesh(scene, sizes, args.n_modes, out, say), out)
+        say("\n" + (out / "erp_mesh.md").read_text())
+    elif args.what == "modes":
         from coupling.studies.modes import markdown_table, study_modes, write_study
 
         counts = _int_list(args.counts, "--counts")
@@ -188,9 +197,11 @@ def add_parser(sub) -> None:
                                     "against the model (report.md). `gears study response "
                                     "SCENE`: periodic steady states, their stability and "
                                     "branches in one parameter, beside brute-force sweeps "
-                                    "(branches.csv, branches.png, orbits.h5, report.md).")
+                                    "(branches.csv, branches.png, orbits.h5, report.md). `gears "
+                                    "study erp-mesh SCENE`: the housing's modal ERP "
+                                    "against its mesh size (erp_mesh.csv, erp_mesh.md).")
     st.add_argument("what", choices=["modes", "calibrate", "accuracy", "stability", "contrast",
-                             "response"],
+                             "response", "erp-mesh"],
                     help="which study")
     st.add_argument("scene", nargs="*",
                     help="modes, calibrate: a scene with a [housing] (default grinder); "
@@ -222,6 +233,10 @@ def add_parser(sub) -> None:
                     help="contrast: noise on the 1 V pickup waveform [V] (default 0.01)")
     st.add_argument("--t-end-contrast", type=float, default=None, dest="t_end_contrast",
                     help="contrast: end time of both runs [s] (default the scene's)")
+    st.add_argument("--mesh-sizes", default="0.006,0.005,0.004",
+                    help="erp-mesh: housing mesh sizes [m] (default 0.006,0.005,0.004)")
+    st.add_argument("--n-modes", type=int, default=12,
+                    help="erp-mesh: modes computed at each size (default 12)")
     st.add_argument("--workers", type=int, default=0,
                     help="calibrate: parallel runs (default one per core)")
     from coupling.cli.response import add_arguments

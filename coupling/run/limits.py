@@ -187,29 +187,39 @@ def shaft_mesh(model) -> tuple[int, int]:
     return sum(counts), sum(max(c - 1, 0) for c in counts)
 
 
-def housing_mesh(scene, modes=None) -> Optional[tuple[int, int]]:
-    """(points, cell entries) of the housing mesh the export writes, (0, 0) when it writes
-    none, None when the modes (and so the mesh) are not known yet."""
+def housing_mesh(scene, modes=None) -> Optional[tuple[int, int, int, int]]:
+    """(points, cell entries, surface points, surface triangles) of the housing meshes the
+    export writes (run_housing, run_housing_surface), zeros when it writes none, None when
+    the modes (and so the mesh) are not known yet."""
     if scene.housing is None:
-        return (0, 0)
+        return (0, 0, 0, 0)
     if modes is None:
         return None
     points, cells = np.shape(modes.points)[0], int(np.size(modes.cells))
-    return (points, cells) if points and cells else (0, 0)
+    if not (points and cells):
+        return (0, 0, 0, 0)
+    from coupling.run.erp import outer_surface
+
+    surface = outer_surface(modes.points, modes.cells, modes.cell_type)
+    return points, cells, len(np.unique(surface.cells)), len(surface.cells)
 
 
 def paraview_bytes(frames: int, shaft_points: int, lines: int,
                    housing: Optional[tuple[int, int]]) -> int:
     """The ParaView files' size [bytes]: each frame's displacement_m (3 float64 a shaft
-    point, 3 float32 a housing point) and headers, and each mesh once (float64 points,
-    int64 cells); the housing's part only when ``housing`` is known."""
+    point; the housing's total and elastic displacements, 3 float32 each a point, on its
+    mesh and on its surface, and three float32 a surface triangle) and headers, and each
+    mesh once (float64 points, int64 cells); the housing's part only when ``housing`` is
+    known."""
     if frames == 0:
         return 0
     total = (frames * (24 * shaft_points + FRAME_OVERHEAD_BYTES) + 24 * shaft_points
              + 16 * lines)
     if housing is not None and housing[0]:
-        points, cells = housing
-        total += frames * (12 * points + FRAME_OVERHEAD_BYTES) + 24 * points + 8 * cells
+        points, cells, s_points, s_cells = housing
+        total += frames * (24 * points + FRAME_OVERHEAD_BYTES) + 24 * points + 8 * cells
+        total += (frames * (24 * s_points + 12 * s_cells + FRAME_OVERHEAD_BYTES)
+                  + 24 * s_points + 24 * s_cells)
     return total
 
 

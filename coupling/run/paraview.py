@@ -6,6 +6,16 @@ Two files, each one temporal collection whose time values are the run's times [s
   point vector ``displacement_m`` = sum_i q_i(t) phi_i, the modal superposition over the
   run's modal coordinates ``housing.q<i>`` (other ``housing.*`` DOFs, e.g. residual
   flexibility, are not modes and are left out), stored as float32 like the modes' shapes;
+  beside it ``elastic_displacement_m``, the same sum without the rigid-body modes (the
+  first ``n_rigid_modes``: the swing on the suspension that hides the elastic deformation);
+- ``run_housing_surface.xdmf`` (+ ``.h5``): the housing's radiating surface
+  (coupling/run/erp.py: a shell's triangles, a solid's boundary faces) with the same two
+  point fields and per cell ``normal_velocity_m_per_s`` (all modes),
+  ``elastic_normal_velocity_m_per_s`` and ``erp_density_W_per_m2`` = rho c v_n^2 of the
+  elastic part (air at 20 C, sigma = 1; docs/numerics.md, "Equivalent radiated power").
+  A frame's modal velocities are central differences of the stored states over one state
+  interval (exact for motion slow against it; at a quarter of the states' Nyquist limit
+  they read 10 % low);
 - ``run_shafts.xdmf`` (+ ``run_shafts.h5``): each shaft as a polyline through its beam
   nodes, with ``displacement_m`` from their translation DOFs (zero in a torsion-only model).
 
@@ -33,7 +43,7 @@ from coupling.errors import GearsInputError
 
 log = logging.getLogger(__name__)
 
-HOUSING, SHAFTS = "run_housing", "run_shafts"
+HOUSING, SURFACE, SHAFTS = "run_housing", "run_housing_surface", "run_shafts"
 MODAL_DOF = re.compile(r"^housing\.q(\d+)$")
 PROGRESS_EVERY_S = 2.0
 
@@ -166,10 +176,11 @@ def export_run(result, modes, out_dir, frame_interval_s: float, window_s=None,
     rows, numbers = modal_dofs(dof_names)
     shapes = _housing_shapes(modes, rows, numbers, say)
     if shapes is None:
-        for suffix in (".xdmf", ".h5"):
-            (out_dir / f"{HOUSING}{suffix}").unlink(missing_ok=True)
-    files = _write_frames(out_dir, times, q_at, result.layout,
-                          None if shapes is None else modes, shapes, rows, say)
+        for stem in (HOUSING, SURFACE):
+            for suffix in (".xdmf", ".h5"):
+                (out_dir / f"{stem}{suffix}").unlink(missing_ok=True)
+    housing = None if shapes is None else HousingFields(modes, shapes, numbers, t_states)
+    files = _write_frames(out_dir, times, q_at, result.layout, housing, rows, say)
     log.info("exported %d frames over [%g, %g] s to %s", len(times), t0, t1, out_dir)
     return files
 
@@ -211,17 +222,56 @@ def _housing_shapes(modes, rows, numbers, say):
         else modes.mode_shapes[numbers]
 
 
-def _write_frames(out_dir: Path, times, q_at, layout: dict, modes, shapes, rows,
+class HousingFields:
+    """What a housing frame is made of: the mesh, the run's mode shapes (``numbers`` the
+    mode of each), the rigid-body ones apart, the radiating surface and the normal
+    components of the shapes on it (coupling/run/erp.py), the state interval [s] for the
+    velocities."""
+
+    def __init__(self, modes, shapes, numbers, t_states):
+        from coupling.run import erp
+
+        self.modes, self.shapes = modes, shapes
+        self.elastic = np.asarray(numbers) >= int(modes.n_rigid_modes)
+        self.rad = erp.radiator(modes)
+        self.phi_n = erp.normal_shapes(self.rad.surface, shapes)          # (cells, run modes)
+        self.used, self.triangles = np.unique(self.rad.surface.cells, return_inverse=True)
+        self.triangles = self.triangles.reshape(self.rad.surface.cells.shape)
+        dt = np.diff(np.asarray(t_states, float))
+        self.ds = float(np.median(dt)) if len(dt) else 0.0
+
+    def velocities(self, q_at, t: float, rows) -> np.ndarray:
+        """Modal velocities at t by a central difference over one state interval."""
+        if self.ds <= 0.0:
+            return np.zeros(len(rows))
+        return (q_at(t + self.ds)[rows] - q_at(t - self.ds)[rows]) / (2.0 * self.ds)
+
+    def point_data(self, qm) -> dict:
+        total = np.tensordot(qm, self.shapes, axes=(0, 0))
+        elastic = np.tensordot(qm[self.elastic], self.shapes[self.elastic], axes=(0, 0))
+        return {"displacement_m": total.astype(np.float32),
+                "elastic_displacement_m": elastic.astype(np.float32)}
+
+    def cell_data(self, vm) -> dict:
+        v_total = self.phi_n @ vm
+        v_elastic = self.phi_n[:, self.elastic] @ vm[self.elastic]
+        return {"normal_velocity_m_per_s": [v_total.astype(np.float32)],
+                "elastic_normal_velocity_m_per_s": [v_elastic.astype(np.float32)],
+                "erp_density_W_per_m2": [self.rad.density(v_elastic).astype(np.float32)]}
+
+
+def _write_frames(out_dir: Path, times, q_at, layout: dict, housing, rows,
                   say) -> list[Path]:
-    """Write the shafts' (and, when ``shapes`` is not None, the housing's) time series
-    at the frame ``times`` [s], q from ``q_at``; returns the paths written."""
+    """Write the shafts' (and, when ``housing`` is not None, the housing's and its
+    surface's) time series at the frame ``times`` [s], q from ``q_at``; returns the paths
+    written."""
     # Written whole or not at all: into a hidden folder beside the final files, then
     # moved into place (the XDMF names its HDF5 file, so the pair keeps its own names).
     part = Path(out_dir) / ".paraview.part"
     shutil.rmtree(part, ignore_errors=True)
     part.mkdir()
     try:
-        names = _write_frames_into(part, times, q_at, layout, modes, shapes, rows, say)
+        names = _write_frames_into(part, times, q_at, layout, housing, rows, say)
         for name in names:
             os.replace(part / name, Path(out_dir) / name)
     finally:
@@ -229,7 +279,7 @@ def _write_frames(out_dir: Path, times, q_at, layout: dict, modes, shapes, rows,
     return [Path(out_dir) / name for name in names]
 
 
-def _write_frames_into(out_dir: Path, times, q_at, layout: dict, modes, shapes, rows,
+def _write_frames_into(out_dir: Path, times, q_at, layout: dict, fields, rows,
                        say) -> list[str]:
     import meshio
 
@@ -242,12 +292,17 @@ def _write_frames_into(out_dir: Path, times, q_at, layout: dict, modes, shapes, 
         shafts = stack.enter_context(meshio.xdmf.TimeSeriesWriter(f"{SHAFTS}.xdmf"))
         shafts.write_points_cells(points, [("line", lines)])
         files += [f"{SHAFTS}.xdmf", f"{SHAFTS}.h5"]
-        housing = None
-        if shapes is not None:
+        housing = surface = None
+        if fields is not None:
+            modes = fields.modes
             housing = stack.enter_context(meshio.xdmf.TimeSeriesWriter(f"{HOUSING}.xdmf"))
             housing.write_points_cells(np.asarray(modes.points, float),
                                        [(modes.cell_type, np.asarray(modes.cells, np.int64))])
-            files = [f"{HOUSING}.xdmf", f"{HOUSING}.h5"] + files
+            surface = stack.enter_context(meshio.xdmf.TimeSeriesWriter(f"{SURFACE}.xdmf"))
+            surface.write_points_cells(np.asarray(modes.points, float)[fields.used],
+                                       [("triangle", fields.triangles)])
+            files = [f"{HOUSING}.xdmf", f"{HOUSING}.h5"] + files + [f"{SURFACE}.xdmf",
+                                                                 f"{SURFACE}.h5"]
         for k, t in enumerate(times):
             q = q_at(t)
             t = float(t)
@@ -257,8 +312,10 @@ def _write_frames_into(out_dir: Path, times, q_at, layout: dict, modes, shapes, 
                 # One frame at a time: (N, 3) in memory, never (frames, N, 3). Stored as
                 # float32, like the modes file's shapes it is made of: half the size of
                 # float64 and nothing lost that the shapes had.
-                housing.write_data(t, point_data={"displacement_m": np.tensordot(
-                    q[rows], shapes, axes=(0, 0)).astype(np.float32)})
+                points = fields.point_data(q[rows])
+                housing.write_data(t, point_data=points)
+                surface.write_data(t, point_data={k: v[fields.used] for k, v in points.items()},
+                                   cell_data=fields.cell_data(fields.velocities(q_at, t, rows)))
             now = time.perf_counter()
             if now - last > PROGRESS_EVERY_S:
                 last = now

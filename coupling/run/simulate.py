@@ -231,6 +231,20 @@ def run_orders(scene: Scene, result, out_dir: Path) -> list:
     return write_orders(result, out_dir, request) if sweeps(result, request.shaft) else []
 
 
+def run_erp(result, out_dir: Path, say: Callable[[str], None]) -> list:
+    """The ERP's files (coupling/run/erp_files.py) of a housed run with stored states and a
+    meshed modes file, else none."""
+    from coupling.run.erp_files import has_erp, write_erp
+
+    if not has_erp(result, getattr(result, "modes", None)):
+        return []
+    try:
+        return write_erp(result, result.modes, out_dir)
+    except GearsInputError as exc:              # the run's own files are written already
+        say(f"the ERP files of the run were not written: {exc}")
+        return []
+
+
 def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
               plots: Optional[bool] = None, say: Callable[[str], None] = tell,
               engine: str = "python") -> RunOutput:
@@ -277,6 +291,7 @@ def run_scene(scene: Scene, out_dir: Path, progress: Optional[Callable] = None,
         gears = {g.name: g.backlash_m for g in scene.gears}
         files += write_plots(result, gears, out_dir, scene.output.zoom_window_s)
         files += run_orders(scene, result, out_dir)
+        files += run_erp(result, out_dir, say)
     if scene.output.paraview and result.states:
         from coupling.run.paraview import export_run, window_within
 
