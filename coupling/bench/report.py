@@ -56,6 +56,9 @@ def markdown(r: dict) -> str:
              f"along its dt ladder) | {acc['at_equal_S_error']['speedup']:.0f}x slower "
              f"({acc['at_equal_S_error']['solve_ivp_wall_s']:.2f} s against "
              f"{acc['at_equal_S_error']['native_wall_s'] * 1e3:.1f} ms) | |"]
+    if "sweep" in r:
+        from coupling.bench.sweep import markdown_row
+        lines.append(markdown_row(r["sweep"]))
     if "scene_dt" in r["grinder"]:
         s = r["grinder"]["scene_dt"]
         lines.insert(6, f"| the same at the scene's dt = {r['grinder']['scene_dt_s']:g} s | "

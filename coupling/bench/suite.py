@@ -27,6 +27,8 @@ time loop unless said otherwise):
 6. **Scaling** of the cost per step with the rotor's beam elements (grinder-rigid with
    10 to 400 armature elements) and with the housing's modes (the grinder on a synthetic
    housing of 10 to 400 modes), for the Woodbury and the dense solver.
+7. **Sweep throughput** (coupling.bench.sweep): `gears sweep`'s grinder-rigid start-ups per
+   minute on a local dask cluster of 1 and of 2 worker processes, and their ratio.
 
 ``quick`` runs everything on short windows and small sizes with a synthetic housing (a
 check that the benchmark runs, not a measurement).
@@ -45,11 +47,12 @@ from coupling.bench.ladder import accuracy
 from coupling.bench.report import _cpu, markdown
 from coupling.bench.scaling import linear_rotor_bench, scaling
 from coupling.bench.startup import against_python, every_scheme, mesh_stiffness_cost, startup
+from coupling.bench.sweep import sweep_throughput
 from rotor import native
 
 
 TARGETS = {"native_speedup_vs_python": ">= 20", "linear_rotor_us_per_step": "<= 5",
-           "grinder_wall_s": "< 10"}
+           "grinder_wall_s": "< 10", "sweep_scaling_2_workers": ">= 1.8"}
 
 
 # ------------------------------------------------------------------------- the run
@@ -107,11 +110,14 @@ def run_bench(out: Path, repeats: int = 3, quick: bool = False, python_window_s:
     report["linear_rotor"] = linear_rotor_bench(quick, repeats, say)
     say("gears bench: 6. scaling with beam elements and housing modes")
     report["scaling"] = scaling(quick, repeats, say)
+    say("gears bench: 7. gears sweep throughput on 1 and 2 dask workers")
+    report["sweep"] = sweep_throughput(quick, say)
     g = runs["recommended_dt"]
     report.update(native_speedup_vs_python=vs["native_speedup_vs_python"],
                   linear_rotor_us_per_step=report["linear_rotor"]["us_per_step"],
                   grinder_wall_s=g["wall_s"], grinder_us_per_step=g["us_per_step"],
                   speedup_vs_solve_ivp=acc["speedup_vs_solve_ivp"],
+                  sweep_scaling_2_workers=report["sweep"]["scaling"],
                   bench_wall_s=time.perf_counter() - t0)
     files = [out / "bench.json", out / "bench.md"]
     files[0].write_text(json.dumps(report, indent=2) + "\n")

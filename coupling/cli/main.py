@@ -11,7 +11,7 @@ import sys
 import warnings
 
 from coupling.cli import (bench, campbell, check, compare, demo, erp, export, measure,
-                          modes, orders, run, scenes, study, test)
+                          modes, orders, run, scenes, study, sweep, test)
 from coupling import interrupts
 from coupling.cli.common import say
 from coupling.errors import GearsError, SceneWarning
@@ -23,8 +23,8 @@ from rotor import stop
 STOP_AT_ONCE = ("modes", "export", "scenes", "check", "campbell", "orders", "erp")
 
 #: The sub-commands in the order `gears --help` lists them.
-COMMANDS = (check, run, demo, test, measure, compare, modes, export, bench, study, campbell,
-            orders, erp, scenes)
+COMMANDS = (check, run, demo, test, measure, compare, modes, export, bench, study, sweep,
+            campbell, orders, erp, scenes)
 
 
 def parser() -> argparse.ArgumentParser:
