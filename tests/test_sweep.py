@@ -236,3 +236,61 @@ def test_a_sweep_on_a_loopback_cluster_survives_a_dead_worker_with_serial_metric
         for k, value in serial.items():
             if k not in ("status", "message", "wall_time_s"):
                 assert got[k] == value, (v.id, k)
+
+
+@needs_native
+def test_ctrl_c_stops_a_sweep_with_its_rows_whole_and_a_rerun_finishes_it(tmp_path):
+    """SIGINT to `gears sweep` once rows appear: exit 130, every row written is whole, and
+    the same command then runs only the rest (each variant once in all)."""
+    scene = short_gear_pair(tmp_path, t_end=2.0)
+    out = tmp_path / "sweep"
+    argv = [sys.executable, "-m", "coupling.cli", "sweep", str(scene), "-o", str(out),
+            "--workers", "2", "--no-plots", "--metrics", "peak_impact_force_N",
+            "--vary", "gears[0].backlash_m=0.2e-3:0.4e-3:10",
+            "--vary", "motor.stall_torque_Nm=0.7,0.9"]
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.Popen(argv, env=env, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        end = time.monotonic() + 60
+        while time.monotonic() < end and proc.poll() is None:
+            if (out / "results.csv").exists() and len(
+                    (out / "results.csv").read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    first = read_results(out / "results.csv")
+    assert 1 <= len(first) < 20 and all(r["status"] == "ok" for r in first)
+    assert "not run" in err
+    again = subprocess.run(argv, env=env, capture_output=True, text=True, cwd=tmp_path,
+                           timeout=120)
+    assert again.returncode == 0, again.stderr
+    assert f"{20 - len(first)} variants to run ({len(first)} done before)" in again.stderr
+    rows = read_results(out / "results.csv")
+    assert sorted(Counter(r["id"] for r in rows).values()) == [1] * 20
+
+
+def test_a_run_that_stops_is_a_failed_row_with_its_message_and_figures():
+    row = run_variant(load_scene("gear-pair"), {"solver.max_iterations": 1,
+                                                "solver.max_halvings": 0,
+                                                "solver.t_end_s": 0.01})
+    assert row["status"] == "failed" and "did not converge" in row["message"]
+    assert row["steps"] == 0 and "peak_impact_force_N" in row
+
+
+def test_progress_line_gives_the_rate_and_the_time_left():
+    from coupling.studies.sweep.runner import Progress
+
+    lines = []
+    p = Progress(10, 4, lines.append, every_s=0.0)
+    p.start -= 30.0                          # 30 s ago
+    p.add(True)
+    p.add(False)
+    # 2 variants in 30 s: 4 per minute, 8 left: 2 minutes
+    assert "2/10 variants (4 done before), 1 failed, 4.0/min" in lines[-1]
+    assert "~2.0 min left" in lines[-1]
