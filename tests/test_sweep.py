@@ -294,3 +294,26 @@ def test_progress_line_gives_the_rate_and_the_time_left():
     # 2 variants in 30 s: 4 per minute, 8 left: 2 minutes
     assert "2/10 variants (4 done before), 1 failed, 4.0/min" in lines[-1]
     assert "~2.0 min left" in lines[-1]
+
+
+def test_sweep_help_documents_the_syntax(capsys):
+    assert main(["sweep", "--help"]) == 0
+    out = capsys.readouterr().out
+    for words in ("usage: gears sweep", "--vary", "start:stop:count", "uniform(a,b)",
+                  "--design", "--scheduler", "results.csv", "report.md"):
+        assert words in out
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--vary", "gears[0].backlash=1,2"], "gears[0].backlash: expected a key"),
+    (["--vary", "gears[0].backlash_m=uniform(1e-4,2e-4)"], "--design grid: expected lists"),
+    (["--vary", "gears[0].backlash_m=1e-4,2e-4", "--metrics", "peak_force"],
+     "--metrics: expected summary keys"),
+    (["--vary", "gears[0].backlash_m=uniform(1e-4,2e-4)", "--design", "lhs"],
+     "expected --samples N"),
+    ([], "expected at least one --vary"),
+])
+def test_sweep_with_bad_input_exits_2_before_running(extra, words, tmp_path, capsys):
+    assert main(["sweep", "gear-pair", "-o", str(tmp_path / "s"), *extra]) == 2
+    assert words in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
