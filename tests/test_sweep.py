@@ -317,3 +317,17 @@ def test_sweep_with_bad_input_exits_2_before_running(extra, words, tmp_path, cap
     assert main(["sweep", "gear-pair", "-o", str(tmp_path / "s"), *extra]) == 2
     assert words in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
+
+
+def test_a_scheduler_that_does_not_answer_exits_2_and_leaves_no_folder(tmp_path, capsys,
+                                                                        monkeypatch):
+    import dask
+
+    port = _free_port()                        # nothing listens there
+    out = tmp_path / "s"
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        monkeypatch.setattr("coupling.studies.sweep.runner.CONNECT_TIMEOUT_S", 2)
+        code = main(["sweep", "gear-pair", "-o", str(out), "--scheduler",
+                     f"tcp://127.0.0.1:{port}", "--vary", "gears[0].backlash_m=1e-4,2e-4"])
+    assert code == 2 and "expected a running dask scheduler" in capsys.readouterr().err
+    assert not out.exists()

@@ -34,6 +34,7 @@ from coupling.studies.sweep.design import Parameter, Variant, with_values
 log = logging.getLogger(__name__)
 
 RESULTS, DESIGN = "results.csv", "design.json"
+CONNECT_TIMEOUT_S = 30          # how long a --scheduler may take to answer
 FIXED = ("id", "status", "message")
 
 
@@ -99,7 +100,10 @@ class ResultsFile:
         self.done: dict[str, dict] = {}
         if self.path.exists() and self.path.stat().st_size > 0:
             self._read_existing()
-        else:
+
+    def create(self) -> None:
+        """Write the header of a new file (and its folder)."""
+        if not (self.path.exists() and self.path.stat().st_size > 0):
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.path.write_text(self._line(self.columns))
 
@@ -217,7 +221,7 @@ def open_client(scheduler: Optional[str], workers: int = 0):
 
     if scheduler:
         try:
-            return Client(scheduler, timeout=30), None
+            return Client(scheduler, timeout=CONNECT_TIMEOUT_S), None
         except (OSError, TimeoutError) as exc:
             raise GearsInputError(f"--scheduler {scheduler}: expected a running dask "
                                   f"scheduler at that address ({exc})") from None
@@ -259,7 +263,6 @@ def run_sweep(scene: Scene, variants: list[Variant], parameters: list[Parameter]
     from distributed import wait
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     names = [p.name for p in parameters]
     path = out / RESULTS
     if metrics is None and path.exists():
@@ -268,17 +271,21 @@ def run_sweep(scene: Scene, variants: list[Variant], parameters: list[Parameter]
                           else default_metrics(scene))
     if not results.metrics:
         results = ResultsFile(path, names, default_metrics(scene))
-    if design_info is not None:
-        (out / DESIGN).write_text(json.dumps(design_info, indent=2) + "\n")
     todo = [v for v in variants if v.id not in results.done]
     skipped = len(variants) - len(todo)
     if max_variants is not None:
         todo = todo[:max_variants]
     t0 = time.perf_counter()
     if not todo:
+        if design_info is not None:
+            (out / DESIGN).write_text(json.dumps(design_info, indent=2) + "\n")
         say(f"gears sweep: all {len(variants)} variants are in {path} already")
         return SweepRun(len(variants), skipped, 0, 0, [], 0.0, float("nan"), 0)
     client, cluster = open_client(scheduler, workers)
+    # the folder is made once the cluster is reached: a wrong --scheduler leaves nothing
+    results.create()
+    if design_info is not None:
+        (out / DESIGN).write_text(json.dumps(design_info, indent=2) + "\n")
     lost = []
     try:
         n_workers = len(client.scheduler_info()["workers"])
