@@ -295,11 +295,12 @@ def run_sweep(scene: Scene, variants: list[Variant], parameters: list[Parameter]
         client.run(_worker_setup)
         # the rate counts from here: the cluster's start is not the variants' cost
         progress = Progress(len(todo), skipped, say)
-        scene_future = client.scatter(scene, broadcast=True)
+        # The scene travels with each task (a few kB): no scattered copy that the loss of
+        # the workers holding it would take with it.
         wanted = tuple(results.metrics)
         futures = {}
         for v in todo:
-            f = client.submit(run_variant, scene_future, v.values, wanted, f"variant {v.id}",
+            f = client.submit(run_variant, scene, v.values, wanted, f"variant {v.id}",
                               key=f"gears-variant-{v.id}", pure=False, retries=retries)
             futures[f] = v
         pending = set(futures)
