@@ -3,6 +3,13 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
+
+from coupling.errors import GearsInputError
+
+#: What h5py raises for a damaged HDF5 file: HDF5's errors (OSError, KeyError,
+#: RuntimeError) and data types it cannot map (TypeError, ValueError).
+H5_DAMAGE = (OSError, KeyError, RuntimeError, TypeError, ValueError)
 
 #: The paper's figures beside which `gears demo` prints its own (docs/grinder.md).
 PAPER = {"peak_impact_force_N": 240.0, "steady_impact_force_N": 30.0,
@@ -38,3 +45,18 @@ def json_summary(metrics: dict) -> str:
                 lines.append(f"  {prefix + k:60s} {text}")
     walk("", metrics)
     return "\n".join(lines)
+
+
+def read_run(run_dir) -> tuple:
+    """(the Result, its result.h5 path) of a run's output folder; GearsInputError naming
+    the folder or the file when it is not a run's or cannot be read."""
+    from coupling.run.results import read_h5
+
+    run_dir = Path(run_dir)
+    h5 = run_dir / "result.h5"
+    if not h5.is_file():
+        raise GearsInputError(f"{run_dir}: expected a run's output folder with result.h5")
+    try:
+        return read_h5(h5), h5
+    except H5_DAMAGE as exc:
+        raise GearsInputError(f"{h5}: not a readable result file ({exc})") from None

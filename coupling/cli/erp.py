@@ -4,11 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from coupling.cli.common import say
+from coupling.cli.common import read_run, say
 from coupling.errors import GearsInputError
 
-#: What h5py raises for a damaged HDF5 file (as `gears export run`).
-_H5_DAMAGE = (OSError, KeyError, RuntimeError, TypeError, ValueError)
 
 
 def efficiency_option(text):
@@ -53,16 +51,9 @@ def _is_number(text: str) -> bool:
 def cmd_erp(args) -> int:
     from coupling.cli.export import _run_modes
     from coupling.run.erp_files import ErpRequest, has_erp, write_erp
-    from coupling.run.results import read_h5
 
     run_dir = Path(args.result)
-    h5 = run_dir / "result.h5"
-    if not h5.is_file():
-        raise GearsInputError(f"{run_dir}: expected a run's output folder with result.h5")
-    try:
-        result = read_h5(h5)
-    except _H5_DAMAGE as exc:
-        raise GearsInputError(f"{h5}: not a readable result file ({exc})") from None
+    result, h5 = read_run(run_dir)
     if not (args.rho > 0 and args.c > 0):
         raise GearsInputError(f"--rho, --c: expected positive values, got {args.rho}, "
                               f"{args.c}")

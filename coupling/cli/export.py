@@ -3,12 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from coupling.cli.common import say
+from coupling.cli.common import read_run, say
 from coupling.errors import GearsInputError
 
-#: What h5py raises for a damaged HDF5 file: HDF5's errors (OSError, KeyError,
-#: RuntimeError) and data types it cannot map (TypeError, ValueError).
-_H5_DAMAGE = (OSError, KeyError, RuntimeError, TypeError, ValueError)
 
 
 def cmd_export(args) -> int:
@@ -33,17 +30,10 @@ def cmd_export(args) -> int:
 def _export_run(args) -> int:
     """`gears export run RESULT_DIR`: the run's ParaView files from its result.h5 and the
     modes file it names (attribute ``modes_file``)."""
-    from coupling.run.results import read_h5
     from coupling.run.paraview import export_run, modal_dofs
 
     run_dir = Path(args.modes)
-    h5 = run_dir / "result.h5"
-    if not h5.is_file():
-        raise GearsInputError(f"{run_dir}: expected a run's output folder with result.h5")
-    try:
-        result = read_h5(h5)
-    except _H5_DAMAGE as exc:
-        raise GearsInputError(f"{h5}: not a readable result file ({exc})") from None
+    result, h5 = read_run(run_dir)
     modes = None
     if len(modal_dofs(result.layout.get("dof_names", []))[0]):
         modes = _run_modes(result, h5)

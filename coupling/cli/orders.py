@@ -4,11 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from coupling.cli.common import say
+from coupling.cli.common import read_run, say
 from coupling.errors import GearsInputError
 
-#: What h5py raises for a damaged HDF5 file (as `gears export run`).
-_H5_DAMAGE = (OSError, KeyError, RuntimeError, TypeError, ValueError)
 
 
 def _numbers(text: str, option: str) -> list:
@@ -21,16 +19,9 @@ def _numbers(text: str, option: str) -> list:
 
 def cmd_orders(args) -> int:
     from coupling.run.orders_files import default_request, write_orders
-    from coupling.run.results import read_h5
 
     run_dir = Path(args.result)
-    h5 = run_dir / "result.h5"
-    if not h5.is_file():
-        raise GearsInputError(f"{run_dir}: expected a run's output folder with result.h5")
-    try:
-        result = read_h5(h5)
-    except _H5_DAMAGE as exc:
-        raise GearsInputError(f"{h5}: not a readable result file ({exc})") from None
+    result, _ = read_run(run_dir)
     orders = _numbers(args.orders, "--orders") if args.orders else []
     if any(o <= 0 for o in orders):
         raise GearsInputError(f"--orders: expected positive orders, got {args.orders!r}")
