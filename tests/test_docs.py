@@ -3,8 +3,8 @@
 - every ``docs/NAME.md`` named anywhere in the sources exists;
 - every section cited as ``docs/NAME.md, "Section"`` (or ``docs/NAME.md "Section"``) is a
   heading of that document;
-- no source names a path outside the repository (``../shared``) or a machine's absolute
-  path.
+- no source names a path outside the repository (the seed folder one level up) or a
+  machine's absolute path, this file included.
 """
 from __future__ import annotations
 
@@ -17,7 +17,12 @@ SOURCES = [p for pattern in ("*.py", "*.toml", "*.md", "*.cpp", "*.h", "CMakeLis
            if not {".venv", "build", ".git"} & set(p.relative_to(ROOT).parts)
            and ".egg-info" not in str(p)]
 CITATION = re.compile(r"docs/([a-z_]+)\.md(?:,?\s+\"([^\"]+)\")?")
-OUTSIDE = re.compile(r"\.\./shared|/work/|/home/|/root/|/Users/")
+# The markers of a path outside the repository, spelt in pieces so that this file, which
+# names them, passes its own check: the seed folder one level up, and machines' folders.
+_UP, _SEED = "..", "shared"
+_MACHINE = ("work", "home", "root", "Users")
+OUTSIDE = re.compile("|".join([re.escape(f"{_UP}/{_SEED}")]
+                              + [re.escape(f"/{d}/") for d in _MACHINE]))
 
 
 def cited(text: str) -> list[tuple[str, str]]:
@@ -45,7 +50,6 @@ def test_every_cited_document_and_section_is_in_docs():
 
 def test_no_source_names_a_path_outside_the_repository():
     bad = [f"{p.relative_to(ROOT)}:{i + 1}: {line.strip()}" for p in SOURCES
-           if p.name != "test_docs.py"
            for i, line in enumerate(p.read_text(errors="replace").splitlines())
            if OUTSIDE.search(line)]
     assert bad == []
@@ -55,5 +59,5 @@ def test_the_checks_see_a_missing_section_and_an_outside_path():
     assert cited('see docs/numerics.md, "Energy audit" and docs/x.md') == [
         ("numerics", "Energy audit"), ("x", "")]
     assert "Energy audit" in headings(ROOT / "docs" / "numerics.md")
-    assert OUTSIDE.search("values in ../shared/reference/grinder.md")
-    assert OUTSIDE.search("/work/main/tests") and not OUTSIDE.search("docs/grinder.md")
+    assert OUTSIDE.search(f"values in {_UP}/{_SEED}/reference/grinder.md")
+    assert OUTSIDE.search(f"/{_MACHINE[0]}/main/tests") and not OUTSIDE.search("docs/grinder.md")
